@@ -1,0 +1,144 @@
+"""Push actions and object-centric sampling (paper section III-A and IV-A.2).
+
+A push <h, v, distance, greedy>: pre-push pose h = (x, y, theta) of the pusher
+centre (theta = the push direction's angle; the fence lies across it), unit velocity
+direction v, the distance travelled, and whether it is greedy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..problem import Problem
+
+_NESW = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+_OCT = np.array([[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(8)])
+
+
+@dataclass(frozen=True)
+class Push:
+    """A sampled push: pusher start pose (x, y, theta [rad]), unit direction, the
+    maximum travel (d_g or d_r, length units), greedy flag and the targeted block."""
+
+    start: tuple[float, float, float]
+    direction: tuple[float, float]
+    max_distance: float
+    greedy: bool
+    block: int
+
+
+def velocity_set(name: str) -> np.ndarray | None:
+    """Unit directions of V_NESW (``nesw``) or V_OCT (``oct``); None for V_com (``com``),
+    whose directions are continuous (any unit vector, through the object centre)."""
+    if name == "nesw":
+        return _NESW
+    if name == "oct":
+        return _OCT
+    if name == "com":
+        return None
+    raise ValueError(f"unknown velocity set {name!r} (nesw, oct, com)")
+
+
+class PushSampler:
+    """Object-centric push sampling for one problem.
+
+    :meth:`sample` picks a block not at its goal, a direction from the velocity set
+    (greedy pushes: only directions in the positive half-space towards the block's
+    goal), a lateral offset at which the pusher's motion hits the block, and backs the
+    pusher up from the block along -v until its pre-push pose is collision-free (with
+    ``clearance``). Pushes whose pre-push pose would leave the workspace are resampled.
+    """
+
+    def __init__(self, problem: Problem, *, velocity_set_name: str | None = None,
+                 clearance: float | None = None, max_tries: int = 20):
+        self.problem = problem
+        self.velocities = velocity_set(velocity_set_name or problem.planner.velocity_set)
+        self.sizes = problem.block_sizes
+        self.half = 0.5 * self.sizes
+        self.pht = 0.5 * problem.pusher.thickness
+        self.phl = 0.5 * problem.pusher.length
+        min_side = float(self.sizes.min())
+        c = problem.planner.prepush_clearance if clearance is None else clearance
+        self.clearance = 0.05 * min_side if c is None else float(c)
+        self.hit_margin = 0.05 * min(min_side, problem.pusher.length)
+        self.bounds = problem.workspace.bounds
+        self.max_tries = max_tries
+
+    def sample(self, state: np.ndarray, at_goal: np.ndarray, target: np.ndarray,
+               rng: np.random.Generator, *, greedy: bool, greedy_distance: float,
+               random_distance: float) -> Push | None:
+        """A push for ``state``, or None if none was found in ``max_tries`` tries
+        (or every block is at goal)."""
+        candidates = np.flatnonzero(~at_goal)
+        if len(candidates) == 0:
+            return None
+        dist = greedy_distance if greedy else random_distance
+        for _ in range(self.max_tries):
+            i = int(candidates[rng.integers(len(candidates))])
+            v = self._direction(state[i], target[i], rng, greedy)
+            start = self._prepush(state, i, v, rng)
+            if start is not None:
+                return Push((start[0], start[1], math.atan2(v[1], v[0])), (float(v[0]), float(v[1])),
+                            float(dist), greedy, i)
+        return None
+
+    def _direction(self, pose, goal, rng, greedy) -> np.ndarray:
+        if self.velocities is None:
+            if greedy:
+                to_goal = goal[:2] - pose[:2]
+                base = math.atan2(to_goal[1], to_goal[0]) if np.hypot(*to_goal) > 1e-12 else 0.0
+                a = base + rng.uniform(-math.pi / 2, math.pi / 2)
+            else:
+                a = rng.uniform(-math.pi, math.pi)
+            return np.array([math.cos(a), math.sin(a)])
+        vs = self.velocities
+        if greedy:
+            plus = vs[vs @ (goal[:2] - pose[:2]) >= 0.0]
+            if len(plus):
+                vs = plus
+        return vs[rng.integers(len(vs))]
+
+    def _prepush(self, state, i, v, rng):
+        """Pusher centre behind block i for direction v, or None."""
+        lx, ly = -v[1], v[0]
+        along, lat, ea, el = self._project(state, v)
+        if self.velocities is None:
+            u = lat[i]  # V_com: the push line passes through the object centre
+        else:
+            reach = el[i] + self.phl - self.hit_margin
+            u = lat[i] + rng.uniform(-reach, reach)
+        s = along[i] - ea[i] - self.pht - self.clearance
+        # back up along -v past every block in the pusher's lateral band
+        in_band = np.abs(lat - u) < el + self.phl + self.clearance
+        for _ in range(len(state) + 1):
+            front = s + self.pht + self.clearance
+            back = s - self.pht - self.clearance
+            hit = in_band & (along - ea < front) & (along + ea > back)
+            if not hit.any():
+                break
+            s = float(np.min((along - ea)[hit])) - self.pht - self.clearance
+        else:
+            return None
+        x = s * v[0] + u * lx
+        y = s * v[1] + u * ly
+        ex = self.pht * abs(v[0]) + self.phl * abs(v[1])
+        ey = self.pht * abs(v[1]) + self.phl * abs(v[0])
+        xmin, xmax, ymin, ymax = self.bounds
+        if x - ex < xmin or x + ex > xmax or y - ey < ymin or y + ey > ymax:
+            return None
+        return x, y
+
+    def _project(self, state, v):
+        """Centres and half extents of all blocks along v and across it (lateral)."""
+        lx, ly = -v[1], v[0]
+        c = np.cos(state[:, 2])
+        s = np.sin(state[:, 2])
+        along = state[:, 0] * v[0] + state[:, 1] * v[1]
+        lat = state[:, 0] * lx + state[:, 1] * ly
+        hx, hy = self.half[:, 0], self.half[:, 1]
+        ea = hx * np.abs(c * v[0] + s * v[1]) + hy * np.abs(-s * v[0] + c * v[1])
+        el = hx * np.abs(c * lx + s * ly) + hy * np.abs(-s * lx + c * ly)
+        return along, lat, ea, el

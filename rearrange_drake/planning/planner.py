@@ -1,0 +1,113 @@
+"""The ``Planner`` facade: plan from any state, get the push sequence with predicted states.
+
+Example::
+
+    from rearrange_drake.problem import load_problem
+    from rearrange_drake.planning import Planner
+
+    task = load_problem("sorting-24").make_task(seed=0)
+    planner = Planner(task, algorithm="ils")
+    result = planner.plan(seed=0)            # from task.initial_state
+    result.steps[0].push.start, result.steps[0].state
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..problem import PlannerParams, Task
+from ..surrogate.engine import PushEngine, make_engine
+from .actions import PushSampler
+from .policy import EpsilonGreedyPolicy, PlanStep
+from .search import ProgressFn, epsilon_greedy, iterated_local_search
+
+ALGORITHMS = ("ils", "egreedy")
+
+
+@dataclass
+class PlanResult:
+    """A plan and how it was found. Lengths in the problem's units, times in seconds."""
+
+    algorithm: str
+    engine: str
+    seed: int
+    solved: bool
+    initial_state: np.ndarray
+    final_state: np.ndarray
+    cost: float
+    objects_at_goal: int
+    num_objects: int
+    steps: list[PlanStep]
+    planning_time_s: float
+    compile_time_s: float
+    iterations: int
+    rollouts: int
+    trace: list[tuple[float, float, int, int]] = field(default_factory=list)
+
+    @property
+    def num_pushes(self) -> int:
+        return len(self.steps)
+
+
+class Planner:
+    """Plans pushes for one task with ILS (``ils``) or the plain epsilon-greedy policy
+    (``egreedy``) on a push engine (``quasistatic`` surrogate, or ``box2d``).
+
+    ``params`` overrides the problem's planner parameters.
+    """
+
+    def __init__(self, task: Task, *, algorithm: str = "ils", engine: str | PushEngine = "quasistatic",
+                 params: PlannerParams | None = None):
+        if algorithm not in ALGORITHMS:
+            raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})")
+        self.task = task
+        self.algorithm = algorithm
+        self.params = params or task.problem.planner
+        self.engine = engine if isinstance(engine, PushEngine) else make_engine(engine, task)
+        self.sampler = PushSampler(task.problem, velocity_set_name=self.params.velocity_set,
+                                   clearance=self.params.prepush_clearance)
+        self.policy = EpsilonGreedyPolicy(self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
+                                          random_distance=self.params.random_distance)
+        self.compile_time_s: float | None = None
+
+    def warmup(self) -> float:
+        """Load or compile the engine's kernels (once); returns the seconds it took."""
+        if self.compile_time_s is None:
+            self.compile_time_s = self.engine.warmup()
+        return self.compile_time_s
+
+    def plan(self, state: np.ndarray | None = None, *, seed: int = 0, time_limit_s: float | None = None,
+             max_iterations: int | None = None, progress: ProgressFn | None = None,
+             rng: np.random.Generator | None = None) -> PlanResult:
+        """Plan from ``state`` (default: the task's initial state).
+
+        Stops at TERMINAL, after ``time_limit_s`` (default: the problem's limit) of
+        planning, or after ``max_iterations`` policy steps. The planner's random
+        choices come from ``rng`` or a generator seeded with ``seed``.
+        """
+        compile_s = self.warmup()
+        x0 = np.array(self.task.initial_state if state is None else state, dtype=np.float64)
+        if x0.shape != self.task.initial_state.shape:
+            raise ValueError(f"state must have shape {self.task.initial_state.shape}, got {x0.shape}")
+        rng = rng if rng is not None else np.random.default_rng([seed, 1])
+        limit = self.params.time_limit_s if time_limit_s is None else time_limit_s
+        rollouts0 = self.engine.rollouts
+        t0 = time.perf_counter()
+        if self.algorithm == "ils":
+            out = iterated_local_search(self.policy, x0, rng, rho0=self.params.rho0,
+                                        local_search_steps=self.params.local_search_steps, time_limit_s=limit,
+                                        max_iterations=max_iterations, progress=progress)
+        else:
+            out = epsilon_greedy(self.policy, x0, rng, greedy_probability=self.params.greedy_probability,
+                                 time_limit_s=limit, max_iterations=max_iterations, progress=progress)
+        elapsed = time.perf_counter() - t0
+        goals = self.engine.goals
+        return PlanResult(
+            algorithm=self.algorithm, engine=self.engine.name, seed=seed, solved=out.solved,
+            initial_state=x0, final_state=out.final_state, cost=float(out.cost),
+            objects_at_goal=int(goals.num_at_goal(out.final_state)), num_objects=goals.num_constrained,
+            steps=out.steps, planning_time_s=elapsed, compile_time_s=compile_s, iterations=out.iterations,
+            rollouts=self.engine.rollouts - rollouts0, trace=out.trace)

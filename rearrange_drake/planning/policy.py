@@ -1,0 +1,73 @@
+"""The epsilon-greedy pushing policy (paper section IV-A) and the record of a plan.
+
+One policy step: with probability ``greedy_probability`` sample a greedy push (steered:
+executed up to the cost minimum along its path, at most d_g) or else a random push (run
+its full d_r), object-centric (:class:`PushSampler`), and roll it out on the engine.
+A greedy push that does not lower the cost is a zero-length push: nothing is executed.
+A random push that would carry a block out of the workspace is invalid and dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..surrogate.engine import PushEngine
+from .actions import Push, PushSampler
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """An executed push and the state the surrogate predicts after it."""
+
+    push: Push
+    distance: float  # pusher travel actually executed (length units)
+    state: np.ndarray  # predicted state after the push, (n, 3)
+    cost: float  # cost to goal of ``state``
+
+    def to_json(self) -> dict:
+        p = self.push
+        return {"start": [round(v, 6) for v in p.start], "direction": [round(v, 9) for v in p.direction],
+                "distance": round(self.distance, 6), "greedy": p.greedy, "block": p.block,
+                "cost": round(self.cost, 6)}
+
+
+def random_action_probability(i: int, rho0: float) -> float:
+    """ILS annealing (Algorithm 2, lines 5-6): rho = rho0 / i, eps = 1 / (1 + exp(1 / rho)),
+    the chance of a *random* action at local-search step i (1-based)."""
+    x = i / rho0
+    return 0.0 if x > 700 else 1.0 / (1.0 + math.exp(x))
+
+
+class EpsilonGreedyPolicy:
+    """Samples and rolls out one push at a time."""
+
+    def __init__(self, engine: PushEngine, sampler: PushSampler, *, greedy_distance: float,
+                 random_distance: float):
+        self.engine = engine
+        self.goals = engine.goals
+        self.sampler = sampler
+        self.greedy_distance = greedy_distance
+        self.random_distance = random_distance
+        self.samples = 0  # policy steps taken
+        self.failed_samples = 0  # no pre-push pose found
+
+    def step(self, state: np.ndarray, cost: float, greedy_probability: float,
+             rng: np.random.Generator) -> PlanStep | None:
+        """One policy step from ``state``: the executed push, or None if nothing was executed."""
+        self.samples += 1
+        greedy = bool(rng.random() < greedy_probability)
+        at_goal, target = self.goals.status(state)
+        push = self.sampler.sample(state, at_goal, target, rng, greedy=greedy,
+                                   greedy_distance=self.greedy_distance, random_distance=self.random_distance)
+        if push is None:
+            self.failed_samples += 1
+            return None
+        r = self.engine.push(state, push.start, push.direction, push.max_distance, greedy=greedy)
+        if not r.valid or r.distance <= 0.0:
+            return None
+        if greedy and not r.cost < cost - 1e-12:
+            return None
+        return PlanStep(push, r.distance, r.state, r.cost)

@@ -1,0 +1,145 @@
+"""The two planners: plain epsilon-greedy policy rollout (the paper's baseline,
+Table III) and Iterated Local Search over annealing epsilon-greedy local searches
+(Algorithms 1 and 2, Table II).
+
+Both run until TERMINAL, the wall-clock deadline, or an iteration cap (policy steps),
+and are deterministic for a seed when the cap, not the clock, ends them.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .policy import EpsilonGreedyPolicy, PlanStep, random_action_probability
+
+ProgressFn = Callable[["SearchProgress"], None]
+
+
+@dataclass
+class SearchProgress:
+    """What a running search reports: elapsed seconds, current best cost, objects at
+    goal, pushes in the plan, policy steps taken."""
+
+    elapsed_s: float
+    cost: float
+    at_goal: int
+    pushes: int
+    iterations: int
+
+
+@dataclass
+class SearchOutcome:
+    steps: list[PlanStep]
+    final_state: np.ndarray
+    cost: float
+    solved: bool
+    iterations: int
+    elapsed_s: float
+    trace: list[tuple[float, float, int, int]] = field(default_factory=list)  # (t, cost, at_goal, pushes)
+
+
+class _Clock:
+    def __init__(self, time_limit_s: float | None, max_iterations: int | None, progress: ProgressFn | None,
+                 progress_interval_s: float = 0.2):
+        self.t0 = time.perf_counter()
+        self.deadline = None if time_limit_s is None else self.t0 + time_limit_s
+        self.max_iterations = max_iterations
+        self.iterations = 0
+        self.progress = progress
+        self.progress_interval_s = progress_interval_s
+        self._last_report = -1e9
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def out_of_budget(self) -> bool:
+        if self.max_iterations is not None and self.iterations >= self.max_iterations:
+            return True
+        return self.deadline is not None and time.perf_counter() >= self.deadline
+
+    def report(self, cost: float, at_goal: int, pushes: int, force: bool = False):
+        if self.progress is None:
+            return
+        now = self.elapsed()
+        if force or now - self._last_report >= self.progress_interval_s:
+            self._last_report = now
+            self.progress(SearchProgress(now, cost, at_goal, pushes, self.iterations))
+
+
+def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
+                   greedy_probability: float, time_limit_s: float | None, max_iterations: int | None = None,
+                   progress: ProgressFn | None = None) -> SearchOutcome:
+    """Plain epsilon-greedy policy rollout: apply one policy step after another."""
+    goals = policy.goals
+    clock = _Clock(time_limit_s, max_iterations, progress)
+    x = np.array(state, dtype=np.float64)
+    cost = goals.cost(x)
+    at_goal = goals.num_at_goal(x)
+    steps: list[PlanStep] = []
+    trace = [(0.0, cost, at_goal, 0)]
+    solved = at_goal == goals.num_constrained
+    while not solved and not clock.out_of_budget():
+        clock.iterations += 1
+        step = policy.step(x, cost, greedy_probability, rng)
+        if step is not None:
+            steps.append(step)
+            x, cost = step.state, step.cost
+            at_goal = goals.num_at_goal(x)
+            solved = at_goal == goals.num_constrained
+            trace.append((clock.elapsed(), cost, at_goal, len(steps)))
+        clock.report(cost, at_goal, len(steps))
+    clock.report(cost, at_goal, len(steps), force=True)
+    return SearchOutcome(steps, x, cost, solved, clock.iterations, clock.elapsed(), trace)
+
+
+def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rng: np.random.Generator, *,
+                 steps: int, rho0: float, clock: _Clock) -> tuple[list[PlanStep], np.ndarray, float, bool]:
+    """Algorithm 2: an annealing epsilon-greedy rollout of at most ``steps`` policy steps.
+    Returns (pushes, final state, final cost, terminal)."""
+    goals = policy.goals
+    x, c = state, cost
+    out: list[PlanStep] = []
+    for i in range(1, steps + 1):
+        if clock.out_of_budget():
+            break
+        clock.iterations += 1
+        eps = random_action_probability(i, rho0)
+        step = policy.step(x, c, 1.0 - eps, rng)
+        if step is not None:
+            out.append(step)
+            x, c = step.state, step.cost
+            if goals.is_terminal(x):
+                return out, x, c, True
+    return out, x, c, False
+
+
+def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
+                          rho0: float, local_search_steps: int, time_limit_s: float | None,
+                          max_iterations: int | None = None,
+                          progress: ProgressFn | None = None) -> SearchOutcome:
+    """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
+    (or reach TERMINAL); repeat from the end of the kept sequence."""
+    goals = policy.goals
+    clock = _Clock(time_limit_s, max_iterations, progress)
+    x = np.array(state, dtype=np.float64)
+    cost = goals.cost(x)
+    at_goal = goals.num_at_goal(x)
+    steps: list[PlanStep] = []
+    trace = [(0.0, cost, at_goal, 0)]
+    solved = at_goal == goals.num_constrained
+    while not solved and not clock.out_of_budget():
+        seg, xs, cs, terminal = local_search(policy, x, cost, rng, steps=local_search_steps, rho0=rho0,
+                                             clock=clock)
+        if seg and (terminal or cs < cost):
+            steps.extend(seg)
+            x, cost = xs, cs
+            at_goal = goals.num_at_goal(x)
+            solved = terminal
+            trace.append((clock.elapsed(), cost, at_goal, len(steps)))
+        clock.report(cost, at_goal, len(steps))
+    clock.report(cost, at_goal, len(steps), force=True)
+    return SearchOutcome(steps, x, cost, solved, clock.iterations, clock.elapsed(), trace)

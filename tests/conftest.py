@@ -1,0 +1,32 @@
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("DRAKE_ALLOW_NETWORK", "none")
+
+from rearrange_drake.problem import parse_problem  # noqa: E402
+
+
+def make_problem(blocks, goals, *, initial=None, workspace=(40, 40), oob=2, pusher=None, planner=None,
+                 surrogate=None, size=(4, 4)):
+    """A small problem in paper units from plain data (for tests)."""
+    data = {
+        "name": "test",
+        "units": {"length": "unit", "meters_per_unit": 0.00635, "angle": "deg"},
+        "workspace": {"size": list(workspace), "out_of_bounds": oob},
+        "pusher": pusher or {"shape": "fence", "length": 3, "thickness": 0.5},
+        "blocks": {"size": list(size), "classes": blocks},
+        "initial": initial or {"random": {"region": "inner"}},
+        "goals": goals,
+    }
+    if planner:
+        data["planner"] = planner
+    if surrogate:
+        data["surrogate"] = surrogate
+    return parse_problem(data, source="<test>")
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

@@ -1,0 +1,170 @@
+"""Physics invariants of the quasi-static surrogate and the object-centric sampler."""
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import make_problem
+from rearrange_drake.geometry import boxes_overlap, max_overlap
+from rearrange_drake.planning.actions import PushSampler
+from rearrange_drake.problem import load_problem
+from rearrange_drake.surrogate import QuasiStaticEngine
+
+OVERLAP_TOL = 0.02  # length units (4-unit blocks): 0.5% of a side
+
+
+def single_goal(n=1):
+    return [{"blocks": "all", "type": "euclidean", "points": [[15, 15, 0]], "weights": [1, 1, 0],
+             "tolerance": 1}]
+
+
+def engine_for(poses, **kw):
+    p = make_problem([{"name": "a", "count": len(poses)}], single_goal(), initial={"poses": poses}, **kw)
+    t = p.make_task(0)
+    return QuasiStaticEngine(t), t.initial_state
+
+
+@pytest.fixture(scope="module")
+def packed():
+    """Singulate-33 (packing factor 0.41) and 60 sampled pushes from its initial state."""
+    task = load_problem("singulate-33").make_task(3)
+    eng = QuasiStaticEngine(task)
+    sampler = PushSampler(task.problem)
+    rng = np.random.default_rng(7)
+    at_goal, target = eng.goals.status(task.initial_state)
+    pushes = []
+    while len(pushes) < 60:
+        push = sampler.sample(task.initial_state, np.zeros(33, bool), target, rng, greedy=len(pushes) % 2 == 0,
+                              greedy_distance=20, random_distance=8)
+        if push is not None:
+            pushes.append(push)
+    return task, eng, pushes
+
+
+def test_push_that_misses_moves_nothing():
+    eng, s = engine_for([[0, 0, 0], [8, 0, 0.3]])
+    r = eng.push(s, (-10, 10), (1, 0), 20, greedy=False)
+    assert r.status == 0 and r.distance == pytest.approx(20)
+    np.testing.assert_array_equal(r.state, s)
+
+
+def test_straight_centred_push_translates_without_rotation():
+    eng, s = engine_for([[0, 0, 0]])
+    start_x = -2 - 0.25 - 0.5  # half block, half pusher thickness, 0.5 gap
+    r = eng.push(s, (start_x, 0), (1, 0), 10.5, greedy=False)
+    assert r.state[0, 0] == pytest.approx(10.0, abs=0.05)
+    assert r.state[0, 1] == pytest.approx(0.0, abs=1e-9)
+    assert r.state[0, 2] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_push_propagates_through_a_chain():
+    eng, s = engine_for([[0, 0, 0], [4.2, 0, 0], [8.4, 0, 0]])
+    r = eng.push(s, (-2.5, 0), (1, 0), 10.25, greedy=False)
+    moved = r.state[:, 0] - s[:, 0]
+    assert np.all(moved > 9.0), moved  # every block in the row moved with the pusher
+    assert max_overlap(r.state, eng.sizes) < OVERLAP_TOL
+
+
+def test_off_centre_push_turns_the_block():
+    eng, s = engine_for([[0, 0, 0]])
+    r = eng.push(s, (-2.5, 1.8), (1, 0), 6, greedy=False)  # fence covers only the block's upper edge
+    assert r.state[0, 0] > 1.0
+    assert r.state[0, 2] < -0.05  # pushed above its centre: turns clockwise
+
+
+def test_fence_aligns_a_tilted_block():
+    eng, s = engine_for([[0, 0, math.radians(8)]], pusher={"shape": "fence", "length": 6, "thickness": 0.5})
+    r = eng.push(s, (-3, 0), (1, 0), 8, greedy=False)
+    wrapped = (r.state[0, 2] + math.pi / 4) % (math.pi / 2) - math.pi / 4
+    assert abs(wrapped) < math.radians(1.5)  # two-point contact: the face lies flat on the fence
+
+
+def test_invariants_on_a_packed_scene(packed):
+    task, eng, pushes = packed
+    s = task.initial_state
+    sizes = task.problem.block_sizes
+    valid = 0
+    for p in pushes:
+        r = eng.push(s, p.start, p.direction, p.max_distance, greedy=p.greedy)
+        if not r.valid:
+            continue
+        valid += 1
+        v = np.array(p.direction)
+        disp = r.state[:, :2] - s[:, :2]
+        assert np.all(disp @ v >= -1e-9), "a block moved against the push"
+        assert max_overlap(r.state, sizes) < OVERLAP_TOL
+        assert 0.0 <= r.distance <= p.max_distance + 1e-9
+        assert r.cost == pytest.approx(eng.goals.cost(r.state), rel=1e-9)
+        # nothing moves after a push ends: a zero-length push changes nothing
+        again = eng.push(r.state, p.start, p.direction, 0.0, greedy=False)
+        np.testing.assert_allclose(again.state, r.state, atol=1e-6)
+    assert valid >= 40
+
+
+def test_greedy_stops_at_the_cost_minimum_along_the_push(packed):
+    task, eng, pushes = packed
+    s = task.initial_state
+    c0 = eng.goals.cost(s)
+    checked = 0
+    for p in [q for q in pushes if q.greedy][:8]:
+        g = eng.push(s, p.start, p.direction, p.max_distance, greedy=True)
+        assert g.cost <= c0 + 1e-9
+        # the same push run to a grid of fixed distances never does better than the steered one
+        costs = [eng.push(s, p.start, p.direction, d, greedy=False).cost for d in np.linspace(0.5, p.max_distance, 20)]
+        assert g.cost <= min(costs) + 0.02 * len(s)
+        if g.distance > 0:
+            checked += 1
+            full = eng.push(s, p.start, p.direction, g.distance, greedy=False)
+            assert full.cost == pytest.approx(g.cost, abs=0.05)
+    assert checked >= 2
+
+
+def test_determinism_and_batch_agree_with_single(packed):
+    task, eng, pushes = packed
+    s = task.initial_state
+    starts = np.array([p.start[:2] for p in pushes])
+    dirs = np.array([p.direction for p in pushes])
+    dists = np.array([p.max_distance for p in pushes])
+    greedy = np.array([p.greedy for p in pushes])
+    b1 = eng.push_batch(s, starts, dirs, dists, greedy)
+    b2 = eng.push_batch(s, starts, dirs, dists, greedy)
+    np.testing.assert_array_equal(b1.states, b2.states)
+    for i, p in enumerate(pushes):
+        r = eng.push(s, p.start, p.direction, p.max_distance, greedy=p.greedy)
+        np.testing.assert_array_equal(r.state, b1.states[i])
+        assert r.cost == b1.cost[i] and r.distance == b1.distance[i] and r.status == b1.status[i]
+
+
+def test_start_in_collision_and_out_of_bounds():
+    eng, s = engine_for([[0, 0, 0], [14, 0, 0]])
+    r = eng.push(s, (0, 0), (1, 0), 5, greedy=False)
+    assert r.status == 1 and not r.valid
+    np.testing.assert_array_equal(r.state, s)
+    # pushing the right block towards the wall: a random push that would carry it out is invalid
+    r = eng.push(s, (11.5, 0), (1, 0), 10, greedy=False)
+    assert r.status == 2 and not r.valid
+    np.testing.assert_array_equal(r.state, s)
+
+
+def test_sampled_prepush_poses_are_collision_free_and_hit_their_block(packed):
+    task, eng, pushes = packed
+    s = task.initial_state
+    sizes = task.problem.block_sizes
+    pusher = task.problem.pusher
+    for p in pushes:
+        pose = np.array(p.start)
+        for j in range(len(s)):
+            assert not boxes_overlap(pose, (pusher.thickness, pusher.length), s[j], sizes[j], 1e-9)
+        # the swept pusher reaches the target: its lateral span overlaps the block's, block ahead
+        v = np.array(p.direction)
+        lat = np.array([-v[1], v[0]])
+        rel = s[p.block, :2] - pose[:2]
+        half_extent_lat = 2 * (abs(math.cos(s[p.block, 2]) * lat[0] + math.sin(s[p.block, 2]) * lat[1])
+                               + abs(-math.sin(s[p.block, 2]) * lat[0] + math.cos(s[p.block, 2]) * lat[1]))
+        assert abs(rel @ lat) < half_extent_lat + pusher.length / 2
+        assert rel @ v > 0
+        # and a long enough push of it actually moves the target block
+        r = eng.push(s, p.start, p.direction, rel @ v + 4.0, greedy=False)
+        if r.valid:
+            assert np.hypot(*(r.state[p.block, :2] - s[p.block, :2])) > 1e-3
