@@ -132,9 +132,8 @@ class SurrogateParams:
 
     pusher_friction: float = 0.3
     block_friction: float = 0.3
-    step: float | None = None  # pusher travel per substep; None: 2.5% of the smallest block side
-    iterations: int = 4
-    cost_interval: float | None = None  # travel between cost checks; None: 5 steps
+    step: float | None = None  # pusher travel per substep; None: min(5% of the smallest block side, tightest tolerance)
+    iterations: int = 2
 
 
 @dataclass(frozen=True)
@@ -654,14 +653,13 @@ def _parse_planner(node: _Node, ascale: float) -> PlannerParams:
 
 
 def _parse_surrogate(node: _Node) -> SurrogateParams:
-    node.check_keys({"pusher_friction", "block_friction", "step", "iterations", "cost_interval"})
+    node.check_keys({"pusher_friction", "block_friction", "step", "iterations"})
     d = SurrogateParams()
     return SurrogateParams(
         pusher_friction=node.number("pusher_friction", d.pusher_friction, nonneg=True),
         block_friction=node.number("block_friction", d.block_friction, nonneg=True),
         step=node.number("step", None, positive=True) if node.has("step") else None,
         iterations=node.integer("iterations", d.iterations, lo=1),
-        cost_interval=node.number("cost_interval", None, positive=True) if node.has("cost_interval") else None,
     )
 
 

@@ -5,7 +5,7 @@ Example::
     from rearrange_drake.problem import load_problem
     from rearrange_drake.planning import Planner
 
-    task = load_problem("sorting-24").make_task(seed=0)
+    task = load_problem("sorting-24").make_task(0)   # seed 0
     planner = Planner(task, algorithm="ils")
     result = planner.plan(seed=0)            # from task.initial_state
     result.steps[0].push.start, result.steps[0].state

@@ -29,9 +29,9 @@ class PlanStep:
 
     def to_json(self) -> dict:
         p = self.push
-        return {"start": [round(v, 6) for v in p.start], "direction": [round(v, 9) for v in p.direction],
-                "distance": round(self.distance, 6), "greedy": p.greedy, "block": p.block,
-                "cost": round(self.cost, 6)}
+        return {"start": [float(v) for v in p.start], "direction": [float(v) for v in p.direction],
+                "distance": float(self.distance), "max_distance": float(p.max_distance),
+                "greedy": bool(p.greedy), "block": int(p.block), "cost": float(self.cost)}
 
 
 def random_action_probability(i: int, rho0: float) -> float:

@@ -89,7 +89,10 @@ class PushEngine(ABC):
         self.bounds = np.array(self.problem.workspace.bounds, dtype=np.float64)
         self.sizes = self.problem.block_sizes
         min_side = float(self.sizes.min())
-        self.step = self.params.step if self.params.step is not None else 0.025 * min_side
+        # pusher travel per substep: 5% of the smallest block side, or finer where a goal
+        # tolerance is tighter (the steering function finds the cost minimum to a step)
+        tightest = min((g.tolerance for g in task.goals), default=min_side)
+        self.step = self.params.step if self.params.step is not None else min(0.05 * min_side, tightest)
         self.rollouts = 0  # pushes simulated
         self.substeps = 0
         self.cost_evaluations = 0
@@ -134,6 +137,10 @@ class QuasiStaticEngine(PushEngine):
                         np.array([[1.0, 0.0]]), np.array([0.0]), np.array([True]))
         self.push(state, (self.bounds[0] + 1e-3, self.bounds[2] + 1e-3), (1.0, 0.0), 0.0, greedy=False)
         self.goals.status(state)
+        self.goals.cost(state)
+        self.goals.num_at_goal(state)
+        self.goals.cost(state[None])
+        self.goals.num_at_goal(state[None])
         self.rollouts -= 2
         return time.perf_counter() - t0
 

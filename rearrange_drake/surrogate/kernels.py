@@ -52,8 +52,10 @@ def obb_contact(ax, ay, ac, asn, ahx, ahy, bx, by, bc, bsn, bhx, bhy, out):
     """Contact between oriented rectangles A and B by the separating axis test
     (each given by centre, cos and sin of its angle, and half sizes).
 
-    Writes (depth, nx, ny, px, py) into ``out``: n points from A into B, p is the
-    depth-weighted centroid of the clipped contact points. Returns depth (<= 0: apart).
+    Writes (depth, nx, ny, px, py, q1x, q1y, s1, q2x, q2y, s2) into ``out`` (11): n points
+    from A into B, p is the depth-weighted centroid of the two clipped contact points
+    q1, q2 whose penetration depths are s1, s2 (<= 0: not touching). Returns depth
+    (<= 0: apart).
     """
     a0x, a0y, a1x, a1y = ac, asn, -asn, ac
     b0x, b0y, b1x, b1y = bc, bsn, -bsn, bc
@@ -162,6 +164,12 @@ def obb_contact(ax, ay, ac, asn, ahx, ahy, bx, by, bc, bsn, bhx, bhy, out):
     out[2] = bny
     out[3] = px
     out[4] = py
+    out[5] = q1x
+    out[6] = q1y
+    out[7] = s1
+    out[8] = q2x
+    out[9] = q2y
+    out[10] = s2
     return depth
 
 
@@ -178,17 +186,28 @@ def _move_block(pose, cs, j, rho2, nx, ny, px, py, amount):
     pose[j, 1] += ny * amount / w
     dth = rn * amount / (rho2[j] * w)
     if dth != 0.0:
-        pose[j, 2] += dth
-        cs[j, 0] = math.cos(pose[j, 2])
-        cs[j, 1] = math.sin(pose[j, 2])
+        _rotate(pose, cs, j, dth)
 
 
 @njit(cache=True, inline="always")
-def _material_disp(pose, prev, j, px, py, out2):
-    """Displacement during this step of the material point of block j now at p."""
-    dth = prev[j, 2] - pose[j, 2]
-    c = math.cos(dth)
-    s = math.sin(dth)
+def _rotate(pose, cs, j, dth):
+    """Turn block j by dth, updating its cached cos/sin (series; re-synced exactly
+    after every step)."""
+    pose[j, 2] += dth
+    d2 = dth * dth
+    cd = 1.0 - d2 * (0.5 - d2 / 24.0)
+    sd = dth * (1.0 - d2 * (1.0 / 6.0 - d2 / 120.0))
+    c0 = cs[j, 0]
+    cs[j, 0] = c0 * cd - cs[j, 1] * sd
+    cs[j, 1] = cs[j, 1] * cd + c0 * sd
+
+
+@njit(cache=True, inline="always")
+def _material_disp(pose, cs, prev, pcs, j, px, py, out2):
+    """Displacement during this step of the material point of block j now at p
+    (``pcs``: cos/sin of the angles at the start of the step)."""
+    c = pcs[j, 0] * cs[j, 0] + pcs[j, 1] * cs[j, 1]  # cos(prev - now)
+    s = pcs[j, 1] * cs[j, 0] - pcs[j, 0] * cs[j, 1]  # sin(prev - now)
     rx = px - pose[j, 0]
     ry = py - pose[j, 1]
     qx = prev[j, 0] + c * rx - s * ry
@@ -198,18 +217,59 @@ def _material_disp(pose, prev, j, px, py, out2):
 
 
 @njit(cache=True)
-def _resolve(pose, cs, prev, rho2, j, other, nx, ny, px, py, depth, mu, odx, ody, tmp2):
-    """Project block j out of a contact (normal n into j) and apply friction.
+def _resolve(pose, cs, prev, pcs, rho2, j, other, sign, m, mu, odx, ody, tmp2):
+    """Project block j out of the contact manifold ``m`` (from :func:`obb_contact`;
+    the normal into j is ``sign`` times m's normal) and apply friction.
 
-    (odx, ody) is the step displacement of the other body's material point, or, for
-    a block ``other`` >= 0, computed here."""
-    _move_block(pose, cs, j, rho2, nx, ny, px, py, depth)
+    A line contact (both manifold points penetrating) whose segment spans the block's
+    centre is solved as two points: the block translates and turns just enough to lie
+    flush (two-point stable pushing: a flat push stays straight). Otherwise the contact
+    acts at one point (the segment end nearest the centre, or the penetrating point)
+    with the block's quasi-static mobility. (odx, ody) is the step displacement of the
+    other body's material point, or, for a block ``other`` >= 0, computed here.
+    """
+    nx = sign * m[1]
+    ny = sign * m[2]
+    s1 = m[7]
+    s2 = m[10]
+    cx = pose[j, 0]
+    cy = pose[j, 1]
+    if s1 > 0.0 and s2 > 0.0:
+        tx = -ny
+        ty = nx
+        t1 = (m[5] - cx) * tx + (m[6] - cy) * ty
+        t2 = (m[8] - cx) * tx + (m[9] - cy) * ty
+        if min(t1, t2) <= 0.0 <= max(t1, t2) and abs(t1 - t2) > 0.2 * math.sqrt(rho2[j]):
+            r1n = (m[5] - cx) * ny - (m[6] - cy) * nx
+            r2n = (m[8] - cx) * ny - (m[9] - cy) * nx
+            th = (s1 - s2) / (r1n - r2n)
+            tn = s1 - th * r1n
+            pose[j, 0] += nx * tn
+            pose[j, 1] += ny * tn
+            if th != 0.0:
+                _rotate(pose, cs, j, th)
+            px = 0.5 * (m[5] + m[8])
+            py = 0.5 * (m[6] + m[9])
+            depth = max(s1, s2)
+        else:
+            if abs(t1) <= abs(t2):
+                px, py, depth = m[5], m[6], s1
+            else:
+                px, py, depth = m[8], m[9], s2
+            _move_block(pose, cs, j, rho2, nx, ny, px, py, depth)
+    else:
+        if s1 >= s2:
+            px, py = m[5], m[6]
+        else:
+            px, py = m[8], m[9]
+        depth = m[0]
+        _move_block(pose, cs, j, rho2, nx, ny, px, py, depth)
     if mu <= 0.0:
         return
-    _material_disp(pose, prev, j, px, py, tmp2)
+    _material_disp(pose, cs, prev, pcs, j, px, py, tmp2)
     if other >= 0:
         jx, jy = tmp2[0], tmp2[1]
-        _material_disp(pose, prev, other, px, py, tmp2)
+        _material_disp(pose, cs, prev, pcs, other, px, py, tmp2)
         odx, ody = tmp2[0], tmp2[1]
         tmp2[0], tmp2[1] = jx, jy
     tx = -ny
@@ -278,7 +338,7 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
     for j in range(n):
         cs[j, 0] = math.cos(pose[j, 2])
         cs[j, 1] = math.sin(pose[j, 2])
-    tmp = np.empty(5)
+    tmp = np.empty(11)
     tmp2 = np.empty(2)
     ngroups = len(ga.unlimited)
     gcost = np.zeros(ngroups)
@@ -322,6 +382,7 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
         cap = 0.0
 
     prev = pose.copy()
+    pcs = cs.copy()
     converged = 1e-6 * step
     active = np.empty(n, dtype=np.int64)
     is_active = np.zeros(n, dtype=np.bool_)
@@ -347,6 +408,8 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
             prev[j, 0] = pose[j, 0]
             prev[j, 1] = pose[j, 1]
             prev[j, 2] = pose[j, 2]
+            pcs[j, 0] = cs[j, 0]
+            pcs[j, 1] = cs[j, 1]
         pdx = vx * ds
         pdy = vy * ds
         for it in range(iterations):
@@ -369,8 +432,9 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                     prev[j, 0] = pose[j, 0]
                     prev[j, 1] = pose[j, 1]
                     prev[j, 2] = pose[j, 2]
-                _resolve(pose, cs, prev, rho2, j, -1, tmp[1], tmp[2], tmp[3], tmp[4], d, mu_pusher,
-                         pdx, pdy, tmp2)
+                    pcs[j, 0] = cs[j, 0]
+                    pcs[j, 1] = cs[j, 1]
+                _resolve(pose, cs, prev, pcs, rho2, j, -1, 1.0, tmp, mu_pusher, pdx, pdy, tmp2)
             # moving blocks against every block
             k = 0
             while k < n_active:
@@ -389,14 +453,10 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                     if d <= 0.0:
                         continue
                     worst = max(worst, d)
-                    nx = tmp[1]
-                    ny = tmp[2]
-                    if nx * vx + ny * vy >= 0.0:
-                        mover, other = b, a
+                    if tmp[1] * vx + tmp[2] * vy >= 0.0:
+                        mover, other, sign = b, a, 1.0
                     else:
-                        mover, other = a, b
-                        nx = -nx
-                        ny = -ny
+                        mover, other, sign = a, b, -1.0
                     if not is_active[mover]:
                         is_active[mover] = True
                         active[n_active] = mover
@@ -404,8 +464,9 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                         prev[mover, 0] = pose[mover, 0]
                         prev[mover, 1] = pose[mover, 1]
                         prev[mover, 2] = pose[mover, 2]
-                    _resolve(pose, cs, prev, rho2, mover, other, nx, ny, tmp[3], tmp[4], d, mu_block,
-                             0.0, 0.0, tmp2)
+                        pcs[mover, 0] = cs[mover, 0]
+                        pcs[mover, 1] = cs[mover, 1]
+                    _resolve(pose, cs, prev, pcs, rho2, mover, other, sign, tmp, mu_block, 0.0, 0.0, tmp2)
             if worst <= converged:
                 break  # every contact already resolved: more iterations change nothing
         # no motion against the push; bounds; what moved
@@ -421,6 +482,8 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                 pose[j, 1] -= back * vy
                 mx -= back * vx
                 my -= back * vy
+            cs[j, 0] = math.cos(pose[j, 2])
+            cs[j, 1] = math.sin(pose[j, 2])
             if abs(mx) + abs(my) + abs(pose[j, 2] - prev[j, 2]) > 1e-12:
                 quiet = False
                 moved[j] = True
@@ -473,14 +536,15 @@ def _cost(pose, ga, stats):
 
 @njit(cache=True)
 def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tmp):
-    """Remove residual overlaps at the end of a push (pusher fixed, no friction),
-    with the same one-sided rule as the push (the block ahead along v moves)."""
+    """Remove residual overlaps at the end of a push (pusher fixed): each overlap is
+    undone by translating one block along the contact normal (the one ahead along v,
+    as during the push), or, for a sideways contact, both blocks apart across v."""
     n = pose.shape[0]
     cs = np.empty((n, 2))
     for j in range(n):
         cs[j, 0] = math.cos(pose[j, 2])
         cs[j, 1] = math.sin(pose[j, 2])
-    for it in range(8):
+    for it in range(64):
         worst = 0.0
         for j in range(n):
             ddx = pose[j, 0] - ppx
@@ -489,7 +553,8 @@ def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tm
                 d = obb_contact(ppx, ppy, pc, psn, pht, phl, pose[j, 0], pose[j, 1], cs[j, 0], cs[j, 1],
                                 half[j, 0], half[j, 1], tmp)
                 if d > 1e-9:
-                    _move_block(pose, cs, j, rho2, tmp[1], tmp[2], tmp[3], tmp[4], d)
+                    pose[j, 0] += tmp[1] * d
+                    pose[j, 1] += tmp[2] * d
                     worst = max(worst, d)
         for a in range(n):
             for b in range(a + 1, n):
@@ -501,10 +566,22 @@ def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tm
                 d = obb_contact(pose[a, 0], pose[a, 1], cs[a, 0], cs[a, 1], half[a, 0], half[a, 1],
                                 pose[b, 0], pose[b, 1], cs[b, 0], cs[b, 1], half[b, 0], half[b, 1], tmp)
                 if d > 1e-9:
-                    if tmp[1] * vx + tmp[2] * vy >= 0.0:
-                        _move_block(pose, cs, b, rho2, tmp[1], tmp[2], tmp[3], tmp[4], d)
+                    nv = tmp[1] * vx + tmp[2] * vy
+                    if abs(nv) < 0.2:
+                        # a sideways contact (a block squeezed between others): push both
+                        # apart across v only, so that neither moves against the push
+                        sx_ = tmp[1] - nv * vx
+                        sy_ = tmp[2] - nv * vy
+                        scale = 0.5 * d / (sx_ * tmp[1] + sy_ * tmp[2])
+                        pose[b, 0] += sx_ * scale
+                        pose[b, 1] += sy_ * scale
+                        pose[a, 0] -= sx_ * scale
+                        pose[a, 1] -= sy_ * scale
                     else:
-                        _move_block(pose, cs, a, rho2, -tmp[1], -tmp[2], tmp[3], tmp[4], d)
+                        k = b if nv >= 0.0 else a
+                        sgn = 1.0 if k == b else -1.0
+                        pose[k, 0] += sgn * tmp[1] * d
+                        pose[k, 1] += sgn * tmp[2] * d
                     worst = max(worst, d)
         if worst <= 1e-9:
             break

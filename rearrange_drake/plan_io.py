@@ -1,0 +1,319 @@
+"""Plan files: a planner result as JSON, written atomically, read back with validation.
+
+A plan file is one JSON object (``format: rearrange-plan``, ``version: 1``). Lengths
+are in the problem's length unit (``units.length``; ``units.meters_per_unit`` converts
+to metres), angles in radians. States are lists of ``[x, y, theta]`` in block-id order.
+Each push is the pusher's pre-push pose ``start`` ``[x, y, theta]`` (theta is the push
+direction's angle; the fence lies across it), the unit ``direction`` ``[vx, vy]``, the
+pusher travel actually executed (``distance``, at most ``max_distance``), whether it is
+``greedy``, the targeted ``block``, the predicted ``cost`` to goal after it and,
+optionally, the predicted ``state`` after it.
+
+:func:`read_plan` checks all of that and raises :class:`InputError` naming the file
+and the field; :func:`task_from_plan` rebuilds the planning task of a plan (the
+problem file with the plan's initial state), e.g. for a robot layer to execute it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .problem import Task
+
+PLAN_FORMAT = "rearrange-plan"
+PLAN_VERSION = 1
+UNIT_TOLERANCE = 1e-6  # |direction| must be 1 within this
+
+
+# --------------------------------------------------------------------------- writing
+def _f(v: float, digits: int = 6) -> float:
+    return round(float(v), digits) + 0.0
+
+
+def _poses(state: np.ndarray, digits: int = 6) -> list[list[float]]:
+    return [[_f(v, digits) for v in row] for row in np.asarray(state, dtype=np.float64).reshape(-1, 3)]
+
+
+def _push_json(step: Any, include_state: bool) -> dict[str, Any]:
+    out = step.to_json()
+    if include_state:
+        out["state"] = _poses(step.state)
+    return out
+
+
+def plan_to_json(result: Any, task: Task, *, include_states: bool = False,
+                 problem_file: str | None = None) -> dict[str, Any]:
+    """A :class:`~rearrange_drake.planning.PlanResult` of ``task`` as JSON-ready data.
+
+    ``include_states`` adds each push's predicted state after it; ``problem_file``
+    overrides the recorded problem path (default: the file the problem came from).
+    """
+    problem = task.problem
+    ws = problem.workspace
+    return {
+        "format": PLAN_FORMAT,
+        "version": PLAN_VERSION,
+        "problem": problem.name,
+        "problem_file": str(problem_file if problem_file is not None else problem.source),
+        "algorithm": result.algorithm,
+        "engine": result.engine,
+        "seed": int(result.seed),
+        "solved": bool(result.solved),
+        "objects_at_goal": int(result.objects_at_goal),
+        "num_objects": int(result.num_objects),
+        "num_blocks": int(problem.num_blocks),
+        "cost": _f(result.cost),
+        "planning_time_s": _f(result.planning_time_s, 4),
+        "compile_time_s": _f(result.compile_time_s, 4),
+        "iterations": int(result.iterations),
+        "rollouts": int(result.rollouts),
+        "units": {"length": problem.units.length, "meters_per_unit": float(problem.units.meters_per_unit),
+                  "angle": "rad"},
+        "pusher": {"shape": problem.pusher.shape, "length": float(problem.pusher.length),
+                   "thickness": float(problem.pusher.thickness)},
+        "workspace": {"size": [float(ws.width), float(ws.height)], "out_of_bounds": float(ws.out_of_bounds),
+                      "bounds": [float(v) for v in ws.bounds]},
+        "blocks": [{"id": b.id, "class": b.cls, "color": b.color, "size": [float(v) for v in b.size],
+                    "symmetry": int(b.symmetry)} for b in problem.blocks],
+        "initial_state": _poses(result.initial_state),
+        "final_state": _poses(result.final_state),
+        "pushes": [_push_json(s, include_states) for s in result.steps],
+        "trace": [[_f(t, 4), _f(c), int(a), int(n)] for t, c, a, n in result.trace],
+    }
+
+
+def dumps_plan(data: Any) -> str:
+    """JSON text, compact but readable: a top-level object gets one key per line and its
+    lists (states, pushes, trace) one item per line. NaN/inf are refused."""
+    if not isinstance(data, dict):
+        return json.dumps(data, allow_nan=False) + "\n"
+    lines = []
+    for key, value in data.items():
+        head = f" {json.dumps(key)}: "
+        if isinstance(value, list) and value and all(isinstance(v, (list, dict)) for v in value):
+            items = ",\n  ".join(json.dumps(v, allow_nan=False) for v in value)
+            lines.append(f"{head}[\n  {items}\n ]")
+        else:
+            lines.append(head + json.dumps(value, allow_nan=False))
+    return "{\n" + ",\n".join(lines) + "\n}\n"
+
+
+def _new_file_mode(path: Path) -> int:
+    """The mode a plainly created file would get (or the existing file's mode):
+    ``mkstemp`` makes 0600 files, which other users and tools could not read."""
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
+def write_bytes_atomic(data: bytes, path: str | os.PathLike) -> Path:
+    """Write ``data`` to ``path`` atomically: a temp file in the same folder, fsync'd,
+    then ``os.replace``; readers see the old file or the new one, never half of one.
+
+    Raises InputError (naming the path) if the folder does not exist or is not writable.
+    """
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
+                                   suffix=".tmp")
+    except OSError as exc:
+        raise InputError(str(path), "", f"cannot write: {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, _new_file_mode(path))
+        os.replace(tmp, path)
+    except BaseException as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise InputError(str(path), "", f"cannot write: {exc.strerror or exc}") from None
+        raise
+    return path
+
+
+def write_json_atomic(data: Any, path: str | os.PathLike) -> Path:
+    """Write ``data`` as JSON to ``path`` atomically (see :func:`write_bytes_atomic`).
+    The text is made first, so unserialisable data (NaN, inf) leaves ``path`` untouched."""
+    return write_bytes_atomic(dumps_plan(data).encode("utf-8"), path)
+
+
+# --------------------------------------------------------------------------- reading
+_REQUIRED = {
+    "problem": str, "problem_file": str, "algorithm": str, "engine": str, "seed": int, "solved": bool,
+    "objects_at_goal": int, "num_objects": int, "cost": float, "planning_time_s": float,
+    "compile_time_s": float, "iterations": int, "rollouts": int, "units": dict, "pusher": dict,
+    "workspace": dict, "initial_state": list, "final_state": list, "pushes": list,
+}
+
+
+def _is_number(v: Any) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+
+def _check_type(source: str, key: str, v: Any, kind: type) -> None:
+    if kind is float:
+        ok = _is_number(v)
+        name = "a finite number"
+    elif kind is int:
+        ok = isinstance(v, int) and not isinstance(v, bool)
+        name = "an integer"
+    elif kind is bool:
+        ok = isinstance(v, bool)
+        name = "true or false"
+    else:
+        ok = isinstance(v, kind)
+        name = {str: "a string", dict: "a mapping", list: "a list"}[kind]
+    if not ok:
+        raise InputError(source, key, f"must be {name}, got {v!r:.60}")
+
+
+def _check_vector(source: str, key: str, v: Any, length: int) -> None:
+    if not isinstance(v, list) or len(v) != length or not all(_is_number(x) for x in v):
+        raise InputError(source, key, f"must be a list of {length} finite numbers, got {v!r:.60}")
+
+
+def _check_states(source: str, key: str, v: Any, n: int) -> None:
+    if not isinstance(v, list) or len(v) != n:
+        got = len(v) if isinstance(v, list) else repr(v)[:40]
+        raise InputError(source, key, f"must be a list of {n} poses [x, y, theta], got {got}")
+    for i, pose in enumerate(v):
+        _check_vector(source, f"{key}[{i}]", pose, 3)
+
+
+def validate_plan(data: Any, source: str = "<plan>") -> dict[str, Any]:
+    """Check plan data (as parsed from JSON); returns it, or raises InputError."""
+    if not isinstance(data, dict):
+        raise InputError(source, "", f"must be a JSON object, got {type(data).__name__}")
+    if "format" in data and data["format"] != PLAN_FORMAT:
+        raise InputError(source, "format", f"must be {PLAN_FORMAT!r}, got {data['format']!r:.60}")
+    if "version" in data and data["version"] != PLAN_VERSION:
+        raise InputError(source, "version", f"unsupported plan version {data['version']!r:.20} "
+                                            f"(this reader knows {PLAN_VERSION})")
+    for key, kind in _REQUIRED.items():
+        if key not in data:
+            raise InputError(source, key, "missing required field")
+        _check_type(source, key, data[key], kind)
+    units = data["units"]
+    for key in ("length", "meters_per_unit"):
+        if key not in units:
+            raise InputError(source, f"units.{key}", "missing required field")
+    _check_type(source, "units.length", units["length"], str)
+    _check_type(source, "units.meters_per_unit", units["meters_per_unit"], float)
+    if units["meters_per_unit"] <= 0:
+        raise InputError(source, "units.meters_per_unit", f"must be > 0, got {units['meters_per_unit']!r}")
+    if units.get("angle", "rad") != "rad":
+        raise InputError(source, "units.angle", f"plan angles must be 'rad', got {units.get('angle')!r:.20}")
+    pusher = data["pusher"]
+    for key in ("shape", "length", "thickness"):
+        if key not in pusher:
+            raise InputError(source, f"pusher.{key}", "missing required field")
+    if pusher["shape"] not in ("fence", "square"):
+        raise InputError(source, "pusher.shape", f"must be fence or square, got {pusher['shape']!r:.20}")
+    for key in ("length", "thickness"):
+        _check_type(source, f"pusher.{key}", pusher[key], float)
+        if pusher[key] <= 0:
+            raise InputError(source, f"pusher.{key}", f"must be > 0, got {pusher[key]!r}")
+    ws = data["workspace"]
+    if "size" not in ws:
+        raise InputError(source, "workspace.size", "missing required field")
+    _check_vector(source, "workspace.size", ws["size"], 2)
+    if min(ws["size"]) <= 0:
+        raise InputError(source, "workspace.size", f"must be positive, got {ws['size']!r}")
+
+    n = len(data["initial_state"])
+    if n == 0:
+        raise InputError(source, "initial_state", "no blocks")
+    if "num_blocks" in data and data["num_blocks"] != n:
+        raise InputError(source, "initial_state", f"has {n} poses but num_blocks is {data['num_blocks']!r:.20}")
+    _check_states(source, "initial_state", data["initial_state"], n)
+    _check_states(source, "final_state", data["final_state"], n)
+    if "blocks" in data:
+        _check_type(source, "blocks", data["blocks"], list)
+        if len(data["blocks"]) != n:
+            raise InputError(source, "blocks", f"must list {n} blocks (one per pose), got {len(data['blocks'])}")
+        for i, b in enumerate(data["blocks"]):
+            _check_type(source, f"blocks[{i}]", b, dict)
+            if "size" in b:
+                _check_vector(source, f"blocks[{i}].size", b["size"], 2)
+
+    for k, p in enumerate(data["pushes"]):
+        key = f"pushes[{k}]"
+        _check_type(source, key, p, dict)
+        for f in ("start", "direction", "distance", "greedy", "block"):
+            if f not in p:
+                raise InputError(source, f"{key}.{f}", "missing required field")
+        _check_vector(source, f"{key}.start", p["start"], 3)
+        _check_vector(source, f"{key}.direction", p["direction"], 2)
+        norm = math.hypot(*p["direction"])
+        if abs(norm - 1.0) > UNIT_TOLERANCE:
+            raise InputError(source, f"{key}.direction", f"must be a unit vector, got length {norm:.9g}")
+        _check_type(source, f"{key}.distance", p["distance"], float)
+        if p["distance"] < 0:
+            raise InputError(source, f"{key}.distance", f"must be >= 0, got {p['distance']!r}")
+        if "max_distance" in p:
+            _check_type(source, f"{key}.max_distance", p["max_distance"], float)
+            if p["distance"] > p["max_distance"] + 1e-6:
+                raise InputError(source, f"{key}.distance",
+                                 f"{p['distance']!r} exceeds max_distance {p['max_distance']!r}")
+        _check_type(source, f"{key}.greedy", p["greedy"], bool)
+        _check_type(source, f"{key}.block", p["block"], int)
+        if not 0 <= p["block"] < n:
+            raise InputError(source, f"{key}.block", f"no block with id {p['block']} (ids are 0..{n - 1})")
+        if "cost" in p:
+            _check_type(source, f"{key}.cost", p["cost"], float)
+        if "state" in p:
+            _check_states(source, f"{key}.state", p["state"], n)
+    if "trace" in data:
+        _check_type(source, "trace", data["trace"], list)
+        for i, row in enumerate(data["trace"]):
+            _check_vector(source, f"trace[{i}]", row, 4)
+    return data
+
+
+def read_plan(path: str | os.PathLike) -> dict[str, Any]:
+    """Read and validate a plan file; raises InputError naming the file and field."""
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(source, "", "no such plan file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(source, "", f"cannot read file: {getattr(exc, 'strerror', None) or exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(source, "", f"invalid JSON: line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    return validate_plan(data, source)
+
+
+def plan_states(plan: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """(initial_state, final_state) of a plan as (n, 3) arrays."""
+    return (np.asarray(plan["initial_state"], dtype=np.float64),
+            np.asarray(plan["final_state"], dtype=np.float64))
+
+
+def task_from_plan(plan: dict[str, Any], problem_file: str | None = None) -> Task:
+    """The task a plan was made for: its problem file (or ``problem_file``) with the
+    plan's initial state (goals resolved against it)."""
+    from .problem import load_problem
+
+    problem = load_problem(problem_file or plan["problem_file"])
+    initial, _ = plan_states(plan)
+    if len(initial) != problem.num_blocks:
+        raise InputError(problem.source, "blocks",
+                         f"the problem has {problem.num_blocks} blocks but the plan has {len(initial)}")
+    return problem.make_task(initial_state=initial)
