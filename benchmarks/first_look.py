@@ -113,7 +113,7 @@ def write_markdown(rows: list[dict], args) -> None:
                 letters = " (" + ", ".join(f"{r['file'][-1]}{'' if r['solved'] else ' x'}" for r in rs) + ")"
             lines.append(f"| {name}{letters} | {alg} | {len(solved)}/{len(rs)} | {100 * at:.1f}% | {pushes:g} | "
                          f"{tsolve} | {rate:.0f} | {paper}% |")
-    lines += ["", "Raw rows: `benchmarks/results/first_look.jsonl`. An `x` after a letter marks an unsolved trial.", ""]
+    lines += ["", f"Raw rows: `benchmarks/results/{args.name}.jsonl`. An `x` after a letter marks an unsolved trial.", ""]
     (HERE / f"{args.name}.md").write_text("\n".join(lines))
 
 

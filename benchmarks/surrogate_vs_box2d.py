@@ -21,6 +21,7 @@ import os
 os.environ["NUMBA_NUM_THREADS"] = "1"  # before numba is imported
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import datetime  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
@@ -230,6 +231,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--reference-advance", type=float, default=None,
                     help="advance of a second, finer Box2D run used as a noise floor (default: the surrogate's "
                          "step); 0 to skip it")
+    ap.add_argument("--iterations", type=int, default=None, help="surrogate iterations (default: the problem's)")
+    ap.add_argument("--step", type=float, default=None, help="surrogate step (default: the engine's rule)")
     ap.add_argument("--json", default=str(HERE / "results" / "surrogate_vs_box2d.json"))
     ap.add_argument("--md", default=str(HERE / "surrogate_vs_box2d.md"))
     ap.add_argument("--no-pin", action="store_true", help="do not pin the process to CPU 0")
@@ -245,7 +248,10 @@ def main(argv=None) -> dict:
     greedy = not args.random
     problem = load_problem(args.problem)
     task = problem.make_task(args.seed)
-    qs = QuasiStaticEngine(task)
+    sp = problem.surrogate
+    sp = dataclasses.replace(sp, iterations=args.iterations if args.iterations is not None else sp.iterations,
+                             step=args.step if args.step is not None else sp.step)
+    qs = QuasiStaticEngine(task, sp)
     kw = {} if args.box2d_advance is None else {"advance": args.box2d_advance}
     b2 = Box2DEngine(task, **kw)
     warm = {"quasistatic_s": qs.warmup(), "box2d_s": b2.warmup()}
@@ -436,7 +442,7 @@ def main(argv=None) -> dict:
         }
     examples.sort(key=lambda e: -e["pos_err"])
     result = {
-        "command": " ".join(["NUMBA_NUM_THREADS=1", "/work/venv/bin/python", "benchmarks/surrogate_vs_box2d.py"]
+        "command": " ".join(["NUMBA_NUM_THREADS=1", "python", "benchmarks/surrogate_vs_box2d.py"]
                             + (sys.argv[1:] if argv is None else list(argv))),
         "machine": {**machine, "affinity": sorted(os.sched_getaffinity(0))
                     if hasattr(os, "sched_getaffinity") else None},
