@@ -70,30 +70,44 @@ class _Clock:
             self.progress(SearchProgress(now, cost, at_goal, pushes, self.iterations))
 
 
+class _Plan:
+    """The plan being built: pushes so far, the state they reach, its cost and trace."""
+
+    def __init__(self, goals, state: np.ndarray):
+        self.goals = goals
+        self.x = np.array(state, dtype=np.float64)
+        self.cost = goals.cost(self.x)
+        self.at_goal = goals.num_at_goal(self.x)
+        self.steps: list[PlanStep] = []
+        self.trace = [(0.0, self.cost, self.at_goal, 0)]
+        self.solved = self.at_goal == goals.num_constrained
+
+    def extend(self, steps: list[PlanStep], clock: _Clock) -> None:
+        self.steps.extend(steps)
+        self.x, self.cost = steps[-1].state, steps[-1].cost
+        self.at_goal = self.goals.num_at_goal(self.x)
+        self.solved = self.at_goal == self.goals.num_constrained
+        self.trace.append((clock.elapsed(), self.cost, self.at_goal, len(self.steps)))
+
+    def outcome(self, clock: _Clock) -> SearchOutcome:
+        clock.report(self.cost, self.at_goal, len(self.steps), force=True)
+        return SearchOutcome(self.steps, self.x, self.cost, self.solved, clock.iterations, clock.elapsed(),
+                             self.trace)
+
+
 def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                    greedy_probability: float, time_limit_s: float | None, max_iterations: int | None = None,
                    progress: ProgressFn | None = None) -> SearchOutcome:
     """Plain epsilon-greedy policy rollout: apply one policy step after another."""
-    goals = policy.goals
     clock = _Clock(time_limit_s, max_iterations, progress)
-    x = np.array(state, dtype=np.float64)
-    cost = goals.cost(x)
-    at_goal = goals.num_at_goal(x)
-    steps: list[PlanStep] = []
-    trace = [(0.0, cost, at_goal, 0)]
-    solved = at_goal == goals.num_constrained
-    while not solved and not clock.out_of_budget():
+    plan = _Plan(policy.goals, state)
+    while not plan.solved and not clock.out_of_budget():
         clock.iterations += 1
-        step = policy.step(x, cost, greedy_probability, rng)
+        step = policy.step(plan.x, plan.cost, greedy_probability, rng)
         if step is not None:
-            steps.append(step)
-            x, cost = step.state, step.cost
-            at_goal = goals.num_at_goal(x)
-            solved = at_goal == goals.num_constrained
-            trace.append((clock.elapsed(), cost, at_goal, len(steps)))
-        clock.report(cost, at_goal, len(steps))
-    clock.report(cost, at_goal, len(steps), force=True)
-    return SearchOutcome(steps, x, cost, solved, clock.iterations, clock.elapsed(), trace)
+            plan.extend([step], clock)
+        clock.report(plan.cost, plan.at_goal, len(plan.steps))
+    return plan.outcome(clock)
 
 
 def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rng: np.random.Generator, *,
@@ -123,23 +137,12 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                           progress: ProgressFn | None = None) -> SearchOutcome:
     """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
     (or reach TERMINAL); repeat from the end of the kept sequence."""
-    goals = policy.goals
     clock = _Clock(time_limit_s, max_iterations, progress)
-    x = np.array(state, dtype=np.float64)
-    cost = goals.cost(x)
-    at_goal = goals.num_at_goal(x)
-    steps: list[PlanStep] = []
-    trace = [(0.0, cost, at_goal, 0)]
-    solved = at_goal == goals.num_constrained
-    while not solved and not clock.out_of_budget():
-        seg, xs, cs, terminal = local_search(policy, x, cost, rng, steps=local_search_steps, rho0=rho0,
-                                             clock=clock)
-        if seg and (terminal or cs < cost):
-            steps.extend(seg)
-            x, cost = xs, cs
-            at_goal = goals.num_at_goal(x)
-            solved = terminal
-            trace.append((clock.elapsed(), cost, at_goal, len(steps)))
-        clock.report(cost, at_goal, len(steps))
-    clock.report(cost, at_goal, len(steps), force=True)
-    return SearchOutcome(steps, x, cost, solved, clock.iterations, clock.elapsed(), trace)
+    plan = _Plan(policy.goals, state)
+    while not plan.solved and not clock.out_of_budget():
+        seg, _, cs, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps, rho0=rho0,
+                                            clock=clock)
+        if seg and (terminal or cs < plan.cost):
+            plan.extend(seg, clock)
+        clock.report(plan.cost, plan.at_goal, len(plan.steps))
+    return plan.outcome(clock)

@@ -310,6 +310,19 @@ def _next_contact_gap(pose, cs, half, rad, ppx, ppy, vx, vy, pht, phl):
     return gap
 
 
+@njit(cache=True, inline="always")
+def _activate(j, pose, cs, prev, pcs, is_active, active, n_active):
+    """Add block j to the moving set, remembering its pose at the start of the step."""
+    is_active[j] = True
+    active[n_active] = j
+    prev[j, 0] = pose[j, 0]
+    prev[j, 1] = pose[j, 1]
+    prev[j, 2] = pose[j, 2]
+    pcs[j, 0] = cs[j, 0]
+    pcs[j, 1] = cs[j, 1]
+    return n_active + 1
+
+
 @njit(cache=True)
 def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, phl,
                  bounds, step, iterations, mu_pusher, mu_block, greedy, track_cost,
@@ -426,14 +439,7 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                     continue
                 worst = max(worst, d)
                 if not is_active[j]:
-                    is_active[j] = True
-                    active[n_active] = j
-                    n_active += 1
-                    prev[j, 0] = pose[j, 0]
-                    prev[j, 1] = pose[j, 1]
-                    prev[j, 2] = pose[j, 2]
-                    pcs[j, 0] = cs[j, 0]
-                    pcs[j, 1] = cs[j, 1]
+                    n_active = _activate(j, pose, cs, prev, pcs, is_active, active, n_active)
                 _resolve(pose, cs, prev, pcs, rho2, j, -1, 1.0, tmp, mu_pusher, pdx, pdy, tmp2)
             # moving blocks against every block
             k = 0
@@ -458,14 +464,7 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                     else:
                         mover, other, sign = a, b, -1.0
                     if not is_active[mover]:
-                        is_active[mover] = True
-                        active[n_active] = mover
-                        n_active += 1
-                        prev[mover, 0] = pose[mover, 0]
-                        prev[mover, 1] = pose[mover, 1]
-                        prev[mover, 2] = pose[mover, 2]
-                        pcs[mover, 0] = cs[mover, 0]
-                        pcs[mover, 1] = cs[mover, 1]
+                        n_active = _activate(mover, pose, cs, prev, pcs, is_active, active, n_active)
                     _resolve(pose, cs, prev, pcs, rho2, mover, other, sign, tmp, mu_block, 0.0, 0.0, tmp2)
             if worst <= converged:
                 break  # every contact already resolved: more iterations change nothing
