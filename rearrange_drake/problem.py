@@ -777,7 +777,6 @@ def _random_state(problem: Problem, rng: np.random.Generator) -> np.ndarray:
     # per-block regions: a class's own region (class_regions) or the common one
     class_regions = spec.class_regions or {}
     block_regions = [class_regions.get(b.cls, region) for b in problem.blocks]
-    radii = 0.5 * np.hypot(sizes[:, 0], sizes[:, 1])
     # random sequential placement; when one block jams (no free spot in ``per_block``
     # tries), start the whole placement again, up to ``max_attempts`` tries in all
     per_block = 320

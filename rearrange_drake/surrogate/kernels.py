@@ -8,8 +8,10 @@ projected out, Gauss-Seidel fashion, over a few iterations:
   moves the block; between two blocks, the one ahead along v is moved (the one the
   normal points into if n.v >= 0, else the other). So a push propagates through
   chains of blocks several deep and no block is ever driven against the push;
-- the correction acts at the contact point (the depth-weighted centroid of the
-  clipped contact manifold) with the block's quasi-static translation/rotation
+- a line contact whose segment spans the block's centre is solved as two points
+  (the block translates and turns just enough to lie flush: flat pushes stay
+  straight); otherwise the correction acts at one contact point with the block's
+  quasi-static translation/rotation
   mobility: rotation is weighted by 1/rho^2, rho the radius of the block's
   ellipsoidal limit surface (0.383 side for a square with uniform support pressure),
   so off-centre pushes turn blocks and two-point fence contact aligns them;
@@ -38,13 +40,6 @@ STATUS_BLOCK_OUT_OF_BOUNDS = 2
 STATUS_PUSHER_AT_BOUNDARY = 3
 
 _EPS = 1e-12
-
-
-@njit(cache=True, inline="always")
-def _axes(th):
-    c = math.cos(th)
-    s = math.sin(th)
-    return c, s, -s, c  # u0 = (c, s), u1 = (-s, c)
 
 
 @njit(cache=True)
