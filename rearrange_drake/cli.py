@@ -7,6 +7,7 @@ Exit codes: 0 solved (or done), 1 not solved within the limits, 2 bad input
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import os
@@ -127,6 +128,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.set_defaults(func=cmd_problems)
 
+    from . import commands
+    for name in commands.MODULES:
+        importlib.import_module(f"{commands.__name__}.{name}").register(subs)
+
     p = subs.add_parser("word", help="write a word-arrangement problem file",
                         description="Write a problem that arranges blocks into TEXT (real-world scale; the "
                                     "file is in mm).")
@@ -204,6 +209,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     progress = Progress(sys.stderr, planner.engine.goals.num_constrained, enabled=not args.quiet)
     try:
         result = planner.plan(seed=args.seed, time_limit_s=args.time_limit, max_iterations=args.max_iterations,
+                              keep_states=args.states,
                               progress=progress)
     finally:
         progress.close()

@@ -124,6 +124,10 @@ class PlannerParams:
     time_limit_s: float = 20.0
     local_search_steps: int = 50
     prepush_clearance: float | None = None  # None: 5% of the smallest block side
+    # where pushed blocks must stay: "inner" (only the pusher may enter the
+    # out-of-bounds band: the paper's purpose for it) or "workspace" (blocks may enter
+    # the band too); see surrogate.engine.block_bounds
+    block_region: str = "inner"
 
 
 @dataclass(frozen=True)
@@ -637,7 +641,7 @@ def _parse_goals(node: _Node, blocks, ascale: float, ws: Workspace) -> tuple[Goa
 
 def _parse_planner(node: _Node, ascale: float) -> PlannerParams:
     node.check_keys({"velocity_set", "greedy_distance", "random_distance", "greedy_probability",
-                     "rho0", "time_limit_s", "local_search_steps", "prepush_clearance"})
+                     "rho0", "time_limit_s", "local_search_steps", "prepush_clearance", "block_region"})
     d = PlannerParams()
     clearance = node.number("prepush_clearance", None, nonneg=True) if node.has("prepush_clearance") else None
     return PlannerParams(
@@ -649,6 +653,7 @@ def _parse_planner(node: _Node, ascale: float) -> PlannerParams:
         time_limit_s=node.number("time_limit_s", d.time_limit_s, positive=True),
         local_search_steps=node.integer("local_search_steps", d.local_search_steps, lo=1),
         prepush_clearance=clearance,
+        block_region=node.string("block_region", d.block_region, choices=("workspace", "inner")),
     )
 
 

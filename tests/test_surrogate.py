@@ -19,10 +19,11 @@ def single_goal(n=1):
              "tolerance": 1}]
 
 
-def engine_for(poses, **kw):
+def engine_for(poses, block_region="workspace", **kw):
+    """An engine for a few blocks; physics tests let blocks use the whole workspace."""
     p = make_problem([{"name": "a", "count": len(poses)}], single_goal(), initial={"poses": poses}, **kw)
     t = p.make_task(0)
-    return QuasiStaticEngine(t), t.initial_state
+    return QuasiStaticEngine(t, block_region=block_region), t.initial_state
 
 
 @pytest.fixture(scope="module")
@@ -168,3 +169,52 @@ def test_sampled_prepush_poses_are_collision_free_and_hit_their_block(packed):
         r = eng.push(s, p.start, p.direction, rel @ v + 4.0, greedy=False)
         if r.valid:
             assert np.hypot(*(r.state[p.block, :2] - s[p.block, :2])) > 1e-3
+
+
+@pytest.mark.parametrize("engine_name", ["quasistatic", "box2d"])
+def test_block_region_inner_keeps_blocks_out_of_the_band_but_not_the_pusher(engine_name):
+    from rearrange_drake.surrogate.engine import make_engine
+
+    # 40 x 40 workspace, band 2: the inner region ends at x = 18. A block at x = 14 (right face 16)
+    p = make_problem([{"name": "a", "count": 1}], single_goal(), initial={"poses": [[14, 0, 0]]})
+    t = p.make_task(0)
+    s = t.initial_state
+    inner = make_engine(engine_name, t, block_region="inner")
+    whole = make_engine(engine_name, t, block_region="workspace")
+    # a random push to the right by 4: the block would end at 18..20 (in the band)
+    r_in = inner.push(s, (11.5, 0), (1, 0), 4, greedy=False)
+    r_ws = whole.push(s, (11.5, 0), (1, 0), 4, greedy=False)
+    assert r_in.status == 2 and not r_in.valid
+    assert r_ws.valid and r_ws.state[0, 0] > 16.5
+    # the pusher itself may enter the band: from x = 19 (in the band) push the block left
+    r = inner.push(s, (18.9, 0), (-1, 0), 4, greedy=False)  # fence front at 18.65, block face at 16
+    assert r.valid and r.state[0, 0] == pytest.approx(14 - 1.35, abs=0.05)
+    with pytest.raises(ValueError, match="unknown block region"):
+        make_engine(engine_name, t, block_region="band")
+
+
+def test_planner_params_block_region_reaches_the_engine():
+    from dataclasses import replace
+
+    from rearrange_drake.planning import Planner
+
+    task = load_problem("sorting-24").make_task(0)
+    assert Planner(task).engine.block_region == "inner"  # the default
+    params = replace(task.problem.planner, block_region="workspace")
+    eng = Planner(task, params=params).engine
+    np.testing.assert_array_equal(eng.block_bounds, task.problem.workspace.bounds)
+
+
+@pytest.mark.parametrize("engine_name", ["quasistatic", "box2d"])
+def test_a_block_already_past_its_region_can_be_pushed_back_but_not_further_out(engine_name):
+    from rearrange_drake.surrogate.engine import make_engine
+
+    # inner region ends at x = 18; this block reaches 18.5 (e.g. left there by settling)
+    p = make_problem([{"name": "a", "count": 1}], single_goal(), initial={"poses": [[16.5, 0, 0]]})
+    t = p.make_task(0)
+    s = t.initial_state
+    eng = make_engine(engine_name, t, block_region="inner")
+    back = eng.push(s, (19.6, 0), (-1, 0), 3, greedy=False)  # from the band, towards the centre
+    assert back.valid and back.state[0, 0] < 16.5 - 1.0
+    further = eng.push(s, (13.5, 0), (1, 0), 3, greedy=False)
+    assert further.status == 2 and not further.valid

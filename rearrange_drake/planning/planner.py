@@ -66,7 +66,8 @@ class Planner:
         self.task = task
         self.algorithm = algorithm
         self.params = params or task.problem.planner
-        self.engine = engine if isinstance(engine, PushEngine) else make_engine(engine, task)
+        self.engine = (engine if isinstance(engine, PushEngine)
+                       else make_engine(engine, task, block_region=self.params.block_region))
         self.sampler = PushSampler(task.problem, velocity_set_name=self.params.velocity_set,
                                    clearance=self.params.prepush_clearance)
         self.policy = EpsilonGreedyPolicy(self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
@@ -81,12 +82,14 @@ class Planner:
 
     def plan(self, state: np.ndarray | None = None, *, seed: int = 0, time_limit_s: float | None = None,
              max_iterations: int | None = None, progress: ProgressFn | None = None,
-             rng: np.random.Generator | None = None) -> PlanResult:
+             rng: np.random.Generator | None = None, keep_states: bool = True) -> PlanResult:
         """Plan from ``state`` (default: the task's initial state).
 
         Stops at TERMINAL, after ``time_limit_s`` (default: the problem's limit) of
         planning, or after ``max_iterations`` policy steps. The planner's random
-        choices come from ``rng`` or a generator seeded with ``seed``.
+        choices come from ``rng`` or a generator seeded with ``seed``. With
+        ``keep_states=False`` the steps carry no predicted states (``state`` is None),
+        which keeps long plans small in memory.
         """
         compile_s = self.warmup()
         x0 = np.array(self.task.initial_state if state is None else state, dtype=np.float64)
@@ -99,10 +102,12 @@ class Planner:
         if self.algorithm == "ils":
             out = iterated_local_search(self.policy, x0, rng, rho0=self.params.rho0,
                                         local_search_steps=self.params.local_search_steps, time_limit_s=limit,
-                                        max_iterations=max_iterations, progress=progress)
+                                        max_iterations=max_iterations, progress=progress,
+                                        keep_states=keep_states)
         else:
             out = epsilon_greedy(self.policy, x0, rng, greedy_probability=self.params.greedy_probability,
-                                 time_limit_s=limit, max_iterations=max_iterations, progress=progress)
+                                 time_limit_s=limit, max_iterations=max_iterations, progress=progress,
+                                 keep_states=keep_states)
         elapsed = time.perf_counter() - t0
         goals = self.engine.goals
         return PlanResult(

@@ -24,7 +24,7 @@ class PlanStep:
 
     push: Push
     distance: float  # pusher travel actually executed (length units)
-    state: np.ndarray  # predicted state after the push, (n, 3)
+    state: np.ndarray | None  # predicted state after the push, (n, 3); None once dropped (keep_states=False)
     cost: float  # cost to goal of ``state``
 
     def to_json(self) -> dict:

@@ -9,7 +9,7 @@ and are deterministic for a seed when the cap, not the clock, ends them.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -71,36 +71,52 @@ class _Clock:
 
 
 class _Plan:
-    """The plan being built: pushes so far, the state they reach, its cost and trace."""
+    """The plan being built: pushes so far, the state they reach, its cost and trace.
 
-    def __init__(self, goals, state: np.ndarray):
+    ``keep_states=False`` drops each step's predicted state once the plan has moved
+    past it (a long epsilon-greedy plan on Sorting-100 would otherwise hold hundreds
+    of MB of states). The trace records a point whenever the number of objects at
+    goal changes, and otherwise at most one every ``trace_interval_s``.
+    """
+
+    def __init__(self, goals, state: np.ndarray, *, keep_states: bool = True, trace_interval_s: float = 0.1):
         self.goals = goals
         self.x = np.array(state, dtype=np.float64)
         self.cost = goals.cost(self.x)
         self.at_goal = goals.num_at_goal(self.x)
         self.steps: list[PlanStep] = []
+        self.keep_states = keep_states
+        self.trace_interval_s = trace_interval_s
         self.trace = [(0.0, self.cost, self.at_goal, 0)]
         self.solved = self.at_goal == goals.num_constrained
 
     def extend(self, steps: list[PlanStep], clock: _Clock) -> None:
-        self.steps.extend(steps)
         self.x, self.cost = steps[-1].state, steps[-1].cost
-        self.at_goal = self.goals.num_at_goal(self.x)
-        self.solved = self.at_goal == self.goals.num_constrained
-        self.trace.append((clock.elapsed(), self.cost, self.at_goal, len(self.steps)))
+        if self.keep_states:
+            self.steps.extend(steps)
+        else:
+            self.steps.extend(replace(s, state=None) for s in steps)
+        at_goal = self.goals.num_at_goal(self.x)
+        t = clock.elapsed()
+        if at_goal != self.at_goal or t - self.trace[-1][0] >= self.trace_interval_s:
+            self.trace.append((t, self.cost, at_goal, len(self.steps)))
+        self.at_goal = at_goal
+        self.solved = at_goal == self.goals.num_constrained
 
     def outcome(self, clock: _Clock) -> SearchOutcome:
         clock.report(self.cost, self.at_goal, len(self.steps), force=True)
-        return SearchOutcome(self.steps, self.x, self.cost, self.solved, clock.iterations, clock.elapsed(),
-                             self.trace)
+        t = clock.elapsed()
+        if self.trace[-1][1:] != (self.cost, self.at_goal, len(self.steps)) or self.trace[-1][0] < t:
+            self.trace.append((t, self.cost, self.at_goal, len(self.steps)))
+        return SearchOutcome(self.steps, self.x, self.cost, self.solved, clock.iterations, t, self.trace)
 
 
 def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                    greedy_probability: float, time_limit_s: float | None, max_iterations: int | None = None,
-                   progress: ProgressFn | None = None) -> SearchOutcome:
+                   progress: ProgressFn | None = None, keep_states: bool = True) -> SearchOutcome:
     """Plain epsilon-greedy policy rollout: apply one policy step after another."""
     clock = _Clock(time_limit_s, max_iterations, progress)
-    plan = _Plan(policy.goals, state)
+    plan = _Plan(policy.goals, state, keep_states=keep_states)
     while not plan.solved and not clock.out_of_budget():
         clock.iterations += 1
         step = policy.step(plan.x, plan.cost, greedy_probability, rng)
@@ -134,11 +150,11 @@ def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rn
 def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                           rho0: float, local_search_steps: int, time_limit_s: float | None,
                           max_iterations: int | None = None,
-                          progress: ProgressFn | None = None) -> SearchOutcome:
+                          progress: ProgressFn | None = None, keep_states: bool = True) -> SearchOutcome:
     """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
     (or reach TERMINAL); repeat from the end of the kept sequence."""
     clock = _Clock(time_limit_s, max_iterations, progress)
-    plan = _Plan(policy.goals, state)
+    plan = _Plan(policy.goals, state, keep_states=keep_states)
     while not plan.solved and not clock.out_of_budget():
         seg, _, cs, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps, rho0=rho0,
                                             clock=clock)

@@ -105,9 +105,9 @@ class Box2DEngine(PushEngine):
     def __init__(self, task: Task, params: SurrogateParams | None = None, *, dt: float = 1.0 / 60.0,
                  velocity_iterations: int = 8, position_iterations: int = 3,
                  advance: float | None = None, allow_sleeping: bool = True,
-                 compensate_skin: bool = True):
+                 compensate_skin: bool = True, block_region: str = "inner"):
         _require_box2d()
-        super().__init__(task, params)
+        super().__init__(task, params, block_region=block_region)
         self.dt = float(dt)
         self.velocity_iterations = int(velocity_iterations)
         self.position_iterations = int(position_iterations)
@@ -208,6 +208,7 @@ class Box2DEngine(PushEngine):
 
         # the pusher may not leave the workspace: cap the travel
         xmin, xmax, ymin, ymax = (float(b) for b in self.bounds)
+        bxmin, bxmax, bymin, bymax = (float(b) for b in self.block_bounds)
         ext_x = pht * abs(vx) + phl * abs(vy)
         ext_y = pht * abs(vy) + phl * abs(vx)
         cap = max_distance
@@ -237,6 +238,14 @@ class Box2DEngine(PushEngine):
         seen = state_in.astype(np.float32).astype(np.float64).tolist()
         hx = half[:, 0].tolist()
         hy = half[:, 1].tolist()
+
+        def excursion(x, y, th, j):  # how far block j reaches past the blocks' region
+            ca, sa = abs(math.cos(th)), abs(math.sin(th))
+            ex, ey = hx[j] * ca + hy[j] * sa, hx[j] * sa + hy[j] * ca
+            return max(0.0, bxmin - (x - ex), x + ex - bxmax, bymin - (y - ey), y + ey - bymax)
+
+        # a block already past the region may move, but not further out
+        exc0 = [excursion(*state_in[j], j) + 1e-6 for j in range(n)]
         zero = (0.0, 0.0)
         best_state = state_in
         best_cost = cost0
@@ -273,11 +282,7 @@ class Box2DEngine(PushEngine):
                     quiet = False
                     seen[j] = (x, y, th)
                     pose[j] = (x, y, th)
-                    ca = abs(math.cos(th))
-                    sa = abs(math.sin(th))
-                    ex = hx[j] * ca + hy[j] * sa
-                    ey = hx[j] * sa + hy[j] * ca
-                    if x - ex < xmin or x + ex > xmax or y - ey < ymin or y + ey > ymax:
+                    if excursion(x, y, th, j) > exc0[j]:
                         out = True
             if out:
                 status = STATUS_BLOCK_OUT_OF_BOUNDS

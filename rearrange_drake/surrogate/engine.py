@@ -79,14 +79,17 @@ class PushEngine(ABC):
 
     name = "engine"
 
-    def __init__(self, task: Task, params: SurrogateParams | None = None):
+    def __init__(self, task: Task, params: SurrogateParams | None = None, *, block_region: str = "inner"):
         self.task = task
         self.problem = task.problem
         self.params = params or task.problem.surrogate
         self.goals = Goals(task)
         pusher = self.problem.pusher
         self.pusher_half = (0.5 * pusher.thickness, 0.5 * pusher.length)  # along, across the push
-        self.bounds = np.array(self.problem.workspace.bounds, dtype=np.float64)
+        self.bounds = np.array(self.problem.workspace.bounds, dtype=np.float64)  # the pusher's region
+        self.block_region = block_region
+        self.block_bounds = np.array(block_bounds(self.problem, block_region), dtype=np.float64)
+        self.kernel_bounds = np.concatenate([self.bounds, self.block_bounds])
         self.sizes = self.problem.block_sizes
         min_side = float(self.sizes.min())
         # pusher travel per substep: 5% of the smallest block side, or finer where a goal
@@ -122,8 +125,8 @@ class QuasiStaticEngine(PushEngine):
 
     name = "quasistatic"
 
-    def __init__(self, task: Task, params: SurrogateParams | None = None):
-        super().__init__(task, params)
+    def __init__(self, task: Task, params: SurrogateParams | None = None, *, block_region: str = "inner"):
+        super().__init__(task, params, block_region=block_region)
         self.half = np.ascontiguousarray(0.5 * self.sizes)
         self.rad = np.hypot(self.half[:, 0], self.half[:, 1])
         self.rho2 = np.array([limit_surface_radius(*s) ** 2 for s in self.sizes])
@@ -156,7 +159,7 @@ class QuasiStaticEngine(PushEngine):
         vx, vy = _unit(direction)
         cost, dist, status = push_rollout(
             state, self.half, self.rad, self.rho2, self.goals.arrays, float(start[0]), float(start[1]),
-            vx, vy, float(max_distance), self.pusher_half[0], self.pusher_half[1], self.bounds,
+            vx, vy, float(max_distance), self.pusher_half[0], self.pusher_half[1], self.kernel_bounds,
             self.step, self.params.iterations, self.params.pusher_friction, self.params.block_friction,
             bool(greedy), True, out, self._stats)
         self.rollouts += 1
@@ -181,7 +184,7 @@ class QuasiStaticEngine(PushEngine):
         dist = np.empty(b)
         status = np.empty(b, dtype=np.int64)
         push_batch(state, self.half, self.rad, self.rho2, self.goals.arrays, starts, dirs, dists, greedy,
-                   self.pusher_half[0], self.pusher_half[1], self.bounds, self.step, self.params.iterations,
+                   self.pusher_half[0], self.pusher_half[1], self.kernel_bounds, self.step, self.params.iterations,
                    self.params.pusher_friction, self.params.block_friction, out, cost, dist, status, self._stats)
         self.rollouts += b
         self._sync_stats()
@@ -197,15 +200,31 @@ def _unit(direction) -> tuple[float, float]:
 
 
 ENGINES = {"quasistatic": QuasiStaticEngine}
+BLOCK_REGIONS = ("workspace", "inner")
 
 
-def make_engine(name: str, task: Task, params: SurrogateParams | None = None) -> PushEngine:
-    """An engine by name: ``quasistatic`` (default) or ``box2d`` (needs the box2d package)."""
+def block_bounds(problem, region: str) -> tuple[float, float, float, float]:
+    """Where pushed blocks must stay: ``workspace`` (the whole workspace, out-of-bounds
+    band included; a push that carries a block past it is invalid) or ``inner`` (the
+    region inside the band, which then only the pusher may enter: the paper's stated
+    purpose of the band, "to give the robot enough space to push blocks out from
+    edges and corners"). The pusher may always use the whole workspace."""
+    if region == "workspace":
+        return problem.workspace.bounds
+    if region == "inner":
+        return problem.workspace.inner_bounds
+    raise ValueError(f"unknown block region {region!r} (choose from {', '.join(BLOCK_REGIONS)})")
+
+
+def make_engine(name: str, task: Task, params: SurrogateParams | None = None, *,
+                block_region: str = "inner") -> PushEngine:
+    """An engine by name: ``quasistatic`` (default) or ``box2d`` (needs the box2d package).
+    ``block_region`` is where pushed blocks must stay (see :func:`block_bounds`)."""
     if name == "box2d":
         from .box2d_engine import Box2DEngine
 
-        return Box2DEngine(task, params)
+        return Box2DEngine(task, params, block_region=block_region)
     try:
-        return ENGINES[name](task, params)
+        return ENGINES[name](task, params, block_region=block_region)
     except KeyError:
         raise ValueError(f"unknown engine {name!r} (choose from quasistatic, box2d)") from None

@@ -326,8 +326,11 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
 
     The pusher's half thickness ``pht`` is along v, half length ``phl`` across it.
     Greedy: the push is executed up to the point of minimum cost along its path
-    (the steering function); otherwise in full. A push stops early where a block
-    would leave ``bounds`` (xmin, xmax, ymin, ymax) or the pusher would.
+    (the steering function); otherwise in full. ``bounds`` holds the pusher's
+    region (xmin, xmax, ymin, ymax) and then the blocks' region (the same four); a
+    push stops early where the pusher would leave its region or a block its own (a
+    block already reaching past it, e.g. after the end-of-push settling, may move as
+    long as it does not reach further out).
 
     Writes the resulting state into ``out_pose`` and returns
     (cost, distance travelled, status). ``stats`` accumulates
@@ -338,14 +341,17 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
     pose = pose_in.copy()
     out_pose[:, :] = pose_in
     xmin, xmax, ymin, ymax = bounds[0], bounds[1], bounds[2], bounds[3]
+    bxmin, bxmax, bymin, bymax = bounds[4], bounds[5], bounds[6], bounds[7]
     pth = math.atan2(vy, vx)
     pc = math.cos(pth)
     psn = math.sin(pth)
     prad = math.sqrt(pht * pht + phl * phl)
     cs = np.empty((n, 2))
+    exc0 = np.empty(n)  # how far each block already reaches past the blocks' region
     for j in range(n):
         cs[j, 0] = math.cos(pose[j, 2])
         cs[j, 1] = math.sin(pose[j, 2])
+        exc0[j] = _excursion(pose, half, cs, j, bxmin, bxmax, bymin, bymax) + 1e-9
     tmp = np.empty(11)
     tmp2 = np.empty(2)
     ngroups = len(ga.unlimited)
@@ -481,10 +487,8 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
             if abs(mx) + abs(my) + abs(pose[j, 2] - prev[j, 2]) > 1e-12:
                 quiet = False
                 moved[j] = True
-            ex = half[j, 0] * abs(cs[j, 0]) + half[j, 1] * abs(cs[j, 1])
-            ey = half[j, 0] * abs(cs[j, 1]) + half[j, 1] * abs(cs[j, 0])
-            if pose[j, 0] - ex < xmin or pose[j, 0] + ex > xmax or pose[j, 1] - ey < ymin or pose[j, 1] + ey > ymax:
-                out = True
+            if _excursion(pose, half, cs, j, bxmin, bxmax, bymin, bymax) > exc0[j]:
+                out = True  # past the region, or further past it than before the push
         if out:
             status = STATUS_BLOCK_OUT_OF_BOUNDS
             travelled -= ds
@@ -517,6 +521,15 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
     if track_cost:
         return _cost(out_pose, ga, stats), travelled, status
     return math.nan, travelled, status
+
+
+@njit(cache=True)
+def _excursion(pose, half, cs, j, bxmin, bxmax, bymin, bymax):
+    """How far block j's bounding box reaches outside the region (0 if inside)."""
+    ex = half[j, 0] * abs(cs[j, 0]) + half[j, 1] * abs(cs[j, 1])
+    ey = half[j, 0] * abs(cs[j, 1]) + half[j, 1] * abs(cs[j, 0])
+    return max(0.0, bxmin - (pose[j, 0] - ex), pose[j, 0] + ex - bxmax, bymin - (pose[j, 1] - ey),
+               pose[j, 1] + ey - bymax)
 
 
 @njit(cache=True)
