@@ -1,0 +1,233 @@
+"""Simulation speed of the Drake station: wall seconds per simulated second.
+
+For 8, 32 and 100 blocks with the arm, at the default settings (time step 2 ms, ``lagged``,
+hydroelastic with fallback, table contact a rigid half space): the arm either holds its home
+posture, or moves (a joint-space sinusoid in free space above the blocks: joint 1 +-0.4 rad,
+joint 2 +-0.1 rad, period 2 s), or pushes (the controller helper's PushController via
+``rearrange_drake.systems.arm_sim.ArmPushSim`` executes two pushes into the cluster, ``PUSHES``;
+the simulated time is whatever the two pushes take, and "drift" is then the largest block motion). Each configuration runs in a fresh process pinned to one core
+(``taskset``, when available); each run builds the station, simulates 0.1 s of warm-up, then
+times ``--sim-s`` simulated seconds; the figure is the median over ``--repeats`` runs. CPU time
+of the process is recorded beside the wall time (the machine may be shared).
+
+Scenes (block-id order, real 25.4 mm cubes):
+- 8 blocks: sorting-32's workspace and cluster with 2 blocks per colour (packed, 1 mm gaps);
+- 32 blocks: the ``sorting-32`` scenario (one packed mixed cluster);
+- 100 blocks: ``sorting-100`` (paper units at 6.35 mm per unit: a 0.79 m square, random placement).
+
+``--sweep`` adds, for 32 blocks with the arm holding and pushing (``--sweep-repeats`` runs
+each, default 1), other settings (``SWEEP``): time step 1 and 4 ms, the ``sap`` and ``similar``
+approximations, the table as a rigid hydroelastic box instead of a half space, blocks without
+the 0.1 mm anti-rattle height trim, blocks as Convex meshes, and 4 ms without the trim.
+
+Usage::
+
+    nice -n 15 python benchmarks/sim_speed.py --repeats 3 --sim-s 2 --sweep \\
+        --json benchmarks/results/sim_speed.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+SIZES = (8, 32, 100)
+SWEEP = ({"time_step": 0.001}, {"time_step": 0.004}, {"approximation": "sap"}, {"approximation": "similar"},
+         {"table": "box"}, {"trim": 0.0}, {"block_shape": "convex"}, {"time_step": 0.004, "trim": 0.0})
+"""Settings tried for 32 blocks with ``--sweep`` (each against the defaults)."""
+
+
+def _problem_for(n: int) -> str:
+    """A problem name or file for ``n`` blocks (see the module docstring)."""
+    if n == 32:
+        return "sorting-32"
+    if n == 100:
+        return "sorting-100"
+    if n == 8:
+        from rearrange_drake.problem import resolve_problem_path
+
+        text = resolve_problem_path("sorting-32").read_text()
+        text = text.replace("count: 8", "count: 2").replace("name: sorting-32", "name: sorting-8")
+        path = os.path.join(tempfile.gettempdir(), "rearrange_sim_speed_sorting-8.yaml")
+        with open(path, "w") as f:
+            f.write(text)
+        return path
+    raise ValueError(f"no benchmark scene for {n} blocks (have {SIZES})")
+
+
+def run_one(n: int, arm: str, sim_s: float, setting: dict) -> dict:
+    """Build the station, simulate, and return timings (runs in the current process)."""
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+
+    from rearrange_drake.scenario import LoadScenario
+    from rearrange_drake.station import MakeRearrangementStation
+
+    scenario = LoadScenario(filename="sorting-32")  # default settings; the problem is replaced below
+    scenario.problem = _problem_for(n)
+    scenario.meters_per_unit = None
+    if "time_step" in setting:
+        scenario.plant_config.time_step = float(setting["time_step"])
+    if "approximation" in setting:
+        scenario.plant_config.discrete_contact_approximation = setting["approximation"]
+    if "table" in setting:
+        scenario.table.contact_shape = setting["table"]
+    if "block_shape" in setting:
+        scenario.block.collision_shape = setting["block_shape"]
+    if "trim" in setting:
+        scenario.block.collision_height_trim_m = float(setting["trim"])
+    if arm == "pushing":
+        return _run_pushing(n, scenario, setting)
+    t_build = time.perf_counter()
+    builder = DiagramBuilder()
+    station = builder.AddSystem(MakeRearrangementStation(scenario))
+    build_s = time.perf_counter() - t_build
+    context0 = station.CreateDefaultContext()
+    q_home = station.GetOutputPort("iiwa.position_measured").Eval(context0).copy()
+
+    class Sinusoid(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("q", BasicVector(7), self._calc)
+
+        def _calc(self, context, out):
+            t = context.get_time()
+            q = q_home.copy()
+            if arm == "moving":
+                q[0] += 0.4 * np.sin(np.pi * t)
+                q[1] += 0.1 * np.sin(np.pi * t)
+            out.SetFromVector(q)
+
+    source = builder.AddSystem(Sinusoid())
+    builder.Connect(source.get_output_port(), station.GetInputPort("iiwa.position"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    station.GetInputPort("iiwa.feedforward_torque").FixValue(station.GetMyContextFromRoot(context), np.zeros(7))
+    simulator.Initialize()
+    simulator.AdvanceTo(0.1)
+    station_context = station.GetMyContextFromRoot(context)
+    poses0 = station.GetOutputPort("block_poses").Eval(station_context).copy()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    simulator.AdvanceTo(0.1 + sim_s)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    poses1 = station.GetOutputPort("block_poses").Eval(station_context)
+    drift = np.abs((poses1 - poses0).reshape(-1, 3))
+    return {"blocks": n, "arm": arm, "setting": setting, "sim_s": sim_s, "wall_s": wall, "cpu_s": cpu,
+            "wall_per_sim_s": wall / sim_s, "cpu_per_sim_s": cpu / sim_s, "build_s": build_s,
+            "max_block_drift_mm": float(drift[:, :2].max() * 1e3), "steps": int(round(sim_s / scenario.plant_config.time_step))}
+
+
+PUSHES = (((-0.12, 0.0), (1.0, 0.0), 0.12), ((0.0, -0.12), (0.0, 1.0), 0.1))
+"""Pushes for the ``pushing`` mode (start x, y m; direction; distance m): into the cluster from -x, then from -y."""
+
+
+def _run_pushing(n: int, scenario, setting: dict) -> dict:
+    """The arm under the controller helper's PushController executing ``PUSHES``."""
+    import numpy as np
+
+    from rearrange_drake.systems.arm_sim import ArmPushSim
+    from rearrange_drake.systems.push_controller import PushCommand
+
+    t_build = time.perf_counter()
+    sim = ArmPushSim(scenario)
+    build_s = time.perf_counter() - t_build
+    sim.settle(0.1)
+    poses0 = sim.block_poses_world()
+    t0, wall0, cpu0 = sim.time_s, time.perf_counter(), time.process_time()
+    statuses = []
+    for k, (start, direction, distance) in enumerate(PUSHES):
+        st = sim.execute(PushCommand(id=k, start_xy_m=start, direction=direction, distance_m=distance), t_max_s=20.0)
+        statuses.append(f"{st.mode}{(':' + st.fault) if st.fault else ''}")
+    wall, cpu, sim_s = time.perf_counter() - wall0, time.process_time() - cpu0, sim.time_s - t0
+    moved = np.linalg.norm((sim.block_poses_world() - poses0)[:, :2], axis=1)
+    return {"blocks": n, "arm": "pushing", "setting": setting, "sim_s": sim_s, "wall_s": wall, "cpu_s": cpu,
+            "wall_per_sim_s": wall / sim_s, "cpu_per_sim_s": cpu / sim_s, "build_s": build_s,
+            "max_block_drift_mm": float(moved.max() * 1e3), "blocks_moved_over_1mm": int((moved > 1e-3).sum()),
+            "push_status": statuses, "steps": int(round(sim_s / scenario.plant_config.time_step))}
+
+
+def _spawn(n: int, arm: str, sim_s: float, setting: dict, core: int | None) -> dict:
+    cmd = [sys.executable, __file__, "--one", json.dumps({"n": n, "arm": arm, "sim_s": sim_s, "setting": setting})]
+    if core is not None and shutil.which("taskset"):
+        cmd = ["taskset", "-c", str(core)] + cmd
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode != 0:
+        raise RuntimeError(f"benchmark run failed: {run.stderr[-2000:]}")
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+def _machine() -> dict:
+    info = {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count()}
+    try:
+        from importlib.metadata import version
+
+        info["drake"] = version("drake")
+    except Exception:  # pragma: no cover
+        pass
+    try:
+        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+        for line in lscpu.splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() in ("Model name", "CPU(s)", "Thread(s) per core", "CPU MHz", "CPU max MHz"):
+                info[key.strip()] = value.strip()
+    except OSError:  # pragma: no cover
+        pass
+    return info
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--sim-s", type=float, default=2.0)
+    parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
+    parser.add_argument("--arms", nargs="*", default=["holding", "moving", "pushing"],
+                        choices=["holding", "moving", "pushing"])
+    parser.add_argument("--sweep", action="store_true", help="also try other settings for 32 blocks")
+    parser.add_argument("--sweep-repeats", type=int, default=1)
+    parser.add_argument("--sweep-arms", nargs="*", default=["holding", "pushing"])
+    parser.add_argument("--core", type=int, default=1, help="pin each run to this core (taskset); -1: no pinning")
+    parser.add_argument("--json", default=None, help="write all runs and medians here")
+    parser.add_argument("--one", default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.one:
+        spec = json.loads(args.one)
+        print(json.dumps(run_one(spec["n"], spec["arm"], spec["sim_s"], spec["setting"])))
+        return 0
+    core = None if args.core < 0 else args.core
+    configs = [(n, arm, {}, args.repeats) for n in args.sizes for arm in args.arms]
+    if args.sweep:
+        for arm in args.sweep_arms:
+            for setting in SWEEP:
+                configs.append((32, arm, setting, args.sweep_repeats))
+    results = []
+    print(f"{'blocks':>6} {'arm':>8} {'setting':>28} {'wall/sim':>9} {'cpu/sim':>8} {'drift mm':>9} runs")
+    for n, arm, setting, repeats in configs:
+        runs = [_spawn(n, arm, args.sim_s, setting, core) for _ in range(repeats)]
+        wall = statistics.median(r["wall_per_sim_s"] for r in runs)
+        cpu = statistics.median(r["cpu_per_sim_s"] for r in runs)
+        drift = max(r["max_block_drift_mm"] for r in runs)
+        label = ", ".join(f"{k}={v}" for k, v in setting.items()) or "default"
+        print(f"{n:>6} {arm:>8} {label:>28} {wall:>9.2f} {cpu:>8.2f} {drift:>9.4f} {repeats:>4}", flush=True)
+        results.append({"blocks": n, "arm": arm, "setting": setting, "repeats": repeats, "median_wall_per_sim_s": wall,
+                        "median_cpu_per_sim_s": cpu, "max_block_drift_mm": drift, "runs": runs})
+    if args.json:
+        out = {"command": " ".join([os.path.basename(sys.executable), "benchmarks/sim_speed.py"] + (argv or sys.argv[1:])),
+               "machine": _machine(), "load_average_after": os.getloadavg(), "repeats": args.repeats,
+               "sim_s": args.sim_s, "results": results}
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+# Word-IcRa (paper VI-C): 32 one-inch blocks pre-sorted by colour, to be arranged into the word IcRa, real scale (mm).
+# The problem file (problems/word-icra.yaml) is in mm, so meters_per_unit is the problem's 0.001:
+# 25.4 mm blocks, a 420 x 310 mm workspace, the 19.05 mm fence. Block physics as measured in
+# design.md section 4 (30 g, 5 MPa, dissipation 5 s/m); friction from the problem's surrogate
+# parameters unless given here. One 640 x 480 camera under the table, 0.481 m below the top,
+# looking up (camera x = world +x, camera y (image down) = world +y), reads the bottom tags
+# (the perception helper's default: rearrange_drake.perception.cameras.under_table_camera).
+problem: word-icra
+seed: 0
+block:
+  mass_kg: 0.03
+  hydroelastic_modulus_pa: 5.0e+6
+  hunt_crossley_dissipation_s_per_m: 5.0
+plant_config:
+  time_step: 0.002
+  discrete_contact_approximation: lagged
+  contact_model: hydroelastic_with_fallback
+pusher:
+  height_m: 0.03
+  push_height_m: 0.003
+  safe_height_m: 0.06
+  speed_m_per_s: 0.15
+  transit_speed_m_per_s: 0.3
+cameras:
+  under_table:
+    name: under_table
+    width: 640
+    height: 480
+    focal: !FovDegrees {y: 40.0}
+    X_PB:
+      translation: [0.0, 0.0, -0.481]  # 0.481 m below the table top, looking straight up (+z)
+      rotation: !Rpy {deg: [0.0, 0.0, 0.0]}
+    renderer_name: perception_vtk
+    renderer_class: RenderEngineVtk
+    background: {rgba: [0.3, 0.3, 0.3, 1.0]}
+    fps: 10.0
+    rgb: true
+    depth: false
+estimator: ground_truth

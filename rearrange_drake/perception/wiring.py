@@ -1,0 +1,40 @@
+"""``AddPoseEstimator``: put the scenario's pose estimator into a station diagram."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from .camera_model import camera_model_from_config
+from .estimator import DEFAULT_PERIOD_S, AprilTagPoseEstimator, GroundTruthPoseEstimator
+
+ESTIMATORS = ("ground_truth", "apriltag")
+
+
+def AddPoseEstimator(builder, *, scenario, block_ids: Sequence[int], block_size_m, block_poses_port=None,
+                     cameras: Sequence = (), period_s: float = DEFAULT_PERIOD_S, name: str = "pose_estimator"):
+    """Add the estimator named by ``scenario.estimator`` to ``builder``; returns its
+    ``estimated_poses`` OutputPort.
+
+    ``"ground_truth"``: a ``GroundTruthPoseEstimator`` fed by ``block_poses_port`` (3n vector).
+    ``"apriltag"``: an ``AprilTagPoseEstimator`` over ``cameras``, a list of
+    ``(name, CameraConfig, rgb OutputPort)``; each camera's model comes from its config (world-fixed
+    cameras only), bottom tags for cameras looking up, top tags otherwise. ``block_size_m``: the
+    cube side or (x, y, z). The system is named ``name``.
+    """
+    kind = getattr(scenario, "estimator", scenario)
+    if kind == "ground_truth":
+        if block_poses_port is None:
+            raise ValueError("estimator 'ground_truth' needs block_poses_port")
+        system = builder.AddNamedSystem(name, GroundTruthPoseEstimator(block_ids))
+        builder.Connect(block_poses_port, system.get_input_port())
+        return system.GetOutputPort("estimated_poses")
+    if kind == "apriltag":
+        if not cameras:
+            raise ValueError("estimator 'apriltag' needs at least one camera (scenario.cameras is empty)")
+        models = [camera_model_from_config(config, cam_name) for cam_name, config, _ in cameras]
+        system = builder.AddNamedSystem(name, AprilTagPoseEstimator(models, block_ids, block_size_m,
+                                                                    period_s=period_s))
+        for (cam_name, _, port) in cameras:
+            builder.Connect(port, system.get_image_input_port(cam_name))
+        return system.GetOutputPort("estimated_poses")
+    raise ValueError(f"scenario.estimator must be one of {', '.join(ESTIMATORS)}, got {kind!r}")

@@ -1,0 +1,160 @@
+"""PushController on a small hydroelastic plant: a push moves a block by the commanded
+distance; faults (unreachable, off-table, fence landing on a block) are handled and reported.
+
+The plant here is built in the test (table half space, a few compliant blocks, the arm with
+joint PD actuators and gravity off, as the iiwa compensates gravity itself), so these tests
+do not depend on the station module."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial,
+                              AddRigidHydroelasticProperties, Box, HalfSpace, ProximityProperties)
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig)
+from pydrake.multibody.tree import PdControllerGains, SpatialInertia
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, StateInterpolatorWithDiscreteDerivative
+
+from rearrange_drake import arm_model as am
+from rearrange_drake.systems.push_controller import (MakeArmControllerPlant, PushCommand, PushController,
+                                                     PushControllerParams)
+
+SIDE = 0.0254
+TABLE = (-0.5, 0.5, -0.4, 0.4)
+KP = (4000, 4000, 2000, 2000, 1000, 500, 500)
+KD = (200, 200, 100, 100, 40, 20, 20)
+
+
+def build(blocks_xy, *, contact=True, params=None):
+    """Diagram with input push_command, outputs status and block_xy (via plant)."""
+    b = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=2e-3, discrete_contact_approximation="lagged"), b)
+    props = ProximityProperties()
+    AddContactMaterial(friction=CoulombFriction(0.4, 0.4), properties=props)
+    AddRigidHydroelasticProperties(properties=props)
+    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(), HalfSpace(), "table", props)
+    bodies = []
+    for k, (x, y) in enumerate(blocks_xy):
+        body = plant.AddRigidBody(f"block_{k}", plant.AddModelInstance(f"block_{k}"),
+                                  SpatialInertia.SolidBoxWithMass(0.03, SIDE, SIDE, SIDE))
+        pr = ProximityProperties()
+        AddContactMaterial(dissipation=5.0, friction=CoulombFriction(0.4, 0.4), properties=pr)
+        AddCompliantHydroelasticProperties(resolution_hint=0.01, hydroelastic_modulus=5e6, properties=pr)
+        plant.RegisterCollisionGeometry(body, RigidTransform(), Box(SIDE, SIDE + 1e-4, SIDE), "c", pr)
+        plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform([x, y, SIDE / 2]))
+        bodies.append(body)
+    arm = am.AddArm(plant)
+    plant.mutable_gravity_field().set_enabled(arm, False)
+    for i, name in enumerate(am.JOINT_NAMES):
+        plant.GetJointActuatorByName(f"{name}_actuator", arm).set_controller_gains(PdControllerGains(p=KP[i], d=KD[i]))
+    plant.Finalize()
+    fence_ids = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(am.PUSHER_BODY)) if contact else ()
+    ctrl = b.AddSystem(PushController(MakeArmControllerPlant(),
+                                      params or PushControllerParams(table_xy_bounds_m=TABLE),
+                                      fence_geometry_ids=fence_ids))
+    interp = b.AddSystem(StateInterpolatorWithDiscreteDerivative(7, 2e-3, suppress_initial_transient=True))
+    b.Connect(ctrl.GetOutputPort("iiwa.position"), interp.get_input_port())
+    b.Connect(interp.get_output_port(), plant.get_desired_state_input_port(arm))
+    demux = b.AddSystem(Demultiplexer([7, 7]))
+    b.Connect(plant.get_state_output_port(arm), demux.get_input_port())
+    b.Connect(demux.get_output_port(0), ctrl.GetInputPort("iiwa.position_measured"))
+    if contact:
+        b.Connect(plant.get_contact_results_output_port(), ctrl.GetInputPort("contact_results"))
+    b.ExportInput(ctrl.GetInputPort("push_command"), "push_command")
+    b.ExportOutput(ctrl.GetOutputPort("status"), "status")
+    b.ExportOutput(ctrl.GetOutputPort("iiwa.position"), "iiwa.position")
+    diagram = b.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    diagram.GetInputPort("push_command").FixValue(ctx, PushCommand())
+    sim.Initialize()
+    return diagram, sim, plant, bodies
+
+
+def poses(plant, sim, bodies):
+    pctx = plant.GetMyContextFromRoot(sim.get_context())
+    out = []
+    for body in bodies:
+        X = plant.EvalBodyPoseInWorld(pctx, body)
+        out.append([X.translation()[0], X.translation()[1], RollPitchYaw(X.rotation()).yaw_angle(),
+                    X.translation()[2]])
+    return np.array(out)
+
+
+def execute(diagram, sim, cmd, t_max=12.0):
+    ctx = sim.get_mutable_context()
+    diagram.GetInputPort("push_command").FixValue(ctx, cmd)
+    t0 = ctx.get_time()
+    while ctx.get_time() - t0 < t_max:
+        sim.AdvanceTo(ctx.get_time() + 0.05)
+        st = diagram.GetOutputPort("status").Eval(ctx)
+        if st.last_push_id == cmd.id and st.mode in ("done", "aborted"):
+            return st
+    raise AssertionError(f"push {cmd.id} did not finish within {t_max} s: {st}")
+
+
+def test_push_moves_block_by_commanded_distance_after_an_unreachable_one():
+    """An unreachable push is aborted without moving the arm; the next push moves block 0 by
+    the commanded distance (minus the 10 mm gap) and leaves block 1 where it was."""
+    diagram, sim, plant, bodies = build([(0.0, 0.05), (0.12, 0.1)])
+    p0 = poses(plant, sim, bodies)
+    q0 = diagram.GetOutputPort("iiwa.position").Eval(sim.get_context()).copy()
+    st = execute(diagram, sim, PushCommand(id=7, start_xy_m=(0.0, 0.39), direction=(0.0, 1.0), distance_m=0.0))
+    assert (st.mode, st.fault, st.pushes_aborted, st.pushes_done) == ("aborted", "unreachable", 1, 0)
+    assert "IK" in st.detail
+    assert np.allclose(diagram.GetOutputPort("iiwa.position").Eval(sim.get_context()), q0)
+    gap, travel = 0.010, 0.050
+    start_y = 0.05 - SIDE / 2 - am.DEFAULT_FENCE_THICKNESS_M / 2 - gap
+    st = execute(diagram, sim, PushCommand(id=8, start_xy_m=(0.0, start_y), direction=(0.0, 1.0),
+                                           distance_m=travel))
+    assert (st.mode, st.fault, st.pushes_done, st.last_push_id) == ("done", "", 1, 8)
+    p1 = poses(plant, sim, bodies)
+    moved = p1[0, :2] - p0[0, :2]
+    assert moved[1] == pytest.approx(travel - gap, abs=0.003)
+    assert abs(moved[0]) < 0.003 and abs(p1[0, 2]) < math.radians(3)
+    assert np.linalg.norm(p1[1, :2] - p0[1, :2]) < 2e-4
+    assert np.all(np.abs(p1[:, 3] - SIDE / 2) < 1e-3)  # nothing tipped over
+
+
+def test_off_table_push_is_rejected_without_motion():
+    diagram, sim, plant, bodies = build([(0.0, 0.05)])
+    q0 = diagram.GetOutputPort("iiwa.position").Eval(sim.get_context()).copy()
+    st = execute(diagram, sim, PushCommand(id=1, start_xy_m=(0.45, 0.0), direction=(1.0, 0.0), distance_m=0.1))
+    assert (st.mode, st.fault) == ("aborted", "off_table")
+    assert "table" in st.detail
+    sim.AdvanceTo(sim.get_context().get_time() + 0.1)
+    assert np.allclose(diagram.GetOutputPort("iiwa.position").Eval(sim.get_context()), q0)
+
+
+def test_fence_on_block_backs_off_and_retries():
+    """A block 2 mm under the fence's footprint: the first descent touches it (contact
+    results); one back-off of 3 mm clears it and the push completes (retries == 1)."""
+    face0 = 0.0 + am.DEFAULT_FENCE_THICKNESS_M / 2
+    by = face0 - 0.002 + SIDE / 2  # block's back face 2 mm behind the fence's pushing face
+    diagram, sim, plant, bodies = build([(0.0, by)], contact=True)
+    st = execute(diagram, sim, PushCommand(id=0, start_xy_m=(0.0, 0.0), direction=(0.0, 1.0), distance_m=0.03))
+    assert (st.mode, st.retries, st.pushes_done) == ("done", 1, 1)
+    p1 = poses(plant, sim, bodies)
+    # the push keeps its end point: the face ends at 0.03 m beyond the original start face
+    assert p1[0, 1] == pytest.approx(face0 + 0.03 + SIDE / 2, abs=0.003)
+    assert abs(p1[0, 3] - SIDE / 2) < 1e-3
+
+
+@pytest.mark.parametrize("contact", [True, False], ids=["contact_results", "tracking_error"])
+def test_fence_on_block_gives_up_after_three_retries(contact):
+    """The fence lands squarely on a block: 3 back-offs of 3 mm do not clear its 12.7 mm
+    half side, so the push is aborted after the fourth landing and the arm goes home.
+    Detected from contact results, or without them (as on hardware) from the fence's height
+    tracking error."""
+    diagram, sim, plant, bodies = build([(0.0, 0.0)], contact=contact)
+    st = execute(diagram, sim, PushCommand(id=0, start_xy_m=(0.0, 0.0), direction=(0.0, 1.0), distance_m=0.03))
+    assert (st.mode, st.fault, st.retries, st.pushes_done, st.pushes_aborted) == \
+        ("aborted", "fence_on_block", 3, 0, 1)
+    p1 = poses(plant, sim, bodies)
+    assert np.linalg.norm(p1[0, :2]) < 0.003 and abs(p1[0, 3] - SIDE / 2) < 1e-3
+    # back at home, the arm takes the next push
+    q = diagram.GetOutputPort("iiwa.position").Eval(sim.get_context())
+    assert np.allclose(q, am.DEFAULT_HOME_POSITIONS_RAD, atol=1e-6)
