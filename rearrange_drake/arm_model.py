@@ -14,7 +14,7 @@ and ``fence_height_m`` along its z. The frame ``pusher_tip`` sits at the centre 
 fence's far (bottom) edge on its pushing face (+x side); its x axis is the push
 direction and its z axis is link 7's -z, so it points up when the tool points down.
 
-This module imports pydrake only inside :func:`AddArm`; :func:`arm_sdf` is plain text.
+This module imports pydrake only inside its functions; :func:`arm_sdf` is plain text.
 """
 
 from __future__ import annotations

@@ -58,7 +58,6 @@ def test_joints_limits_and_pusher_tip():
 
 
 def test_fence_proximity_is_rigid_hydroelastic():
-    from pydrake.geometry import Role, SceneGraph
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
@@ -78,7 +77,6 @@ def test_fence_proximity_is_rigid_hydroelastic():
     assert insp.GetShape(ids[0]).size() == pytest.approx([am.DEFAULT_FENCE_THICKNESS_M,
                                                           am.DEFAULT_FENCE_WIDTH_M,
                                                           am.DEFAULT_FENCE_HEIGHT_M])
-    del Role, SceneGraph
 
 
 @pytest.mark.parametrize("problem", ["sorting-32", "word-icra"])
@@ -95,7 +93,7 @@ def test_reaches_workspace_at_push_and_safe_height(problem):
     fails = []
     for x in np.linspace(x0 - m, x1 + m, 5):
         for y in np.linspace(y0 - m, y1 + m, 4):
-            for z in (0.003 + 0.0, 0.06):
+            for z in (0.003, 0.06):
                 for k in range(4):
                     yaw = k * math.pi / 2
                     q = am.SolvePusherIK(plant, [x, y, z], yaw, q_nominal=am.DEFAULT_HOME_POSITIONS_RAD,

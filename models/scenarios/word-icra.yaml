@@ -9,6 +9,10 @@ problem: word-icra
 seed: 0
 block:
   mass_kg: 0.03
+  # explicit, so that the plant does not follow the problem's surrogate friction (the
+  # surrogate was compared against this plant: benchmarks/surrogate_vs_drake.md)
+  static_friction: 0.3
+  dynamic_friction: 0.3
   hydroelastic_modulus_pa: 5.0e+6
   hunt_crossley_dissipation_s_per_m: 5.0
 plant_config:
