@@ -181,3 +181,20 @@ def test_touching_blocks_are_at_rest():
     fine = Box2DEngine(task, advance=0.1)
     r = fine.push(s, (-2.75, 0), (1, 0), 3.5, greedy=False)
     np.testing.assert_allclose(r.state[[0, 1, 3], 0] - s[[0, 1, 3], 0], 3.0, atol=0.03)
+
+
+def test_box2d_overlap_jitter_of_untouched_blocks_does_not_invalidate_a_push():
+    """Box2D separates slightly overlapping blocks at its first step; a block so nudged
+    past the inner region by far less than 1% of a side must not void an unrelated push."""
+    from rearrange_drake.surrogate.engine import make_engine
+
+    # two blocks overlapping by 0.01, the right one touching the inner boundary x = 18
+    poses = [[12.01, 0, 0], [16.0, 0, 0], [-10, -10, 0]]
+    p = make_problem([{"name": "a", "count": 3}], single_goal(), initial={"poses": [[11.0, 0, 0], [16.0, 0, 0],
+                                                                                     [-10, -10, 0]]})
+    task = p.make_task(0)
+    state = np.array(poses, dtype=float)
+    eng = make_engine("box2d", task, block_region="inner")
+    r = eng.push(state, (-13.0, -10.0), (1.0, 0.0), 4.0, greedy=False)  # pushes only the far block
+    assert r.valid and r.state[2, 0] > -10 + 0.5
+    assert abs(r.state[1, 0] - 16.0) < 0.04  # the nudged block barely moved

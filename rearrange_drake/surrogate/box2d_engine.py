@@ -244,8 +244,12 @@ class Box2DEngine(PushEngine):
             ex, ey = hx[j] * ca + hy[j] * sa, hx[j] * sa + hy[j] * ca
             return max(0.0, bxmin - (x - ex), x + ex - bxmax, bymin - (y - ey), y + ey - bymax)
 
-        # a block already past the region may move, but not further out
-        exc0 = [excursion(*state_in[j], j) + 1e-6 for j in range(n)]
+        # a block already past the region may move, but not further out. Box2D resolves
+        # the small overlaps its own states contain at the first step, nudging blocks the
+        # push never touches by a few thousandths of a unit: allow each block 1% of the
+        # smallest block side beyond its excursion before the push
+        tol = 0.01 * float(self.sizes.min())
+        exc0 = [excursion(*state_in[j], j) + tol for j in range(n)]
         zero = (0.0, 0.0)
         best_state = state_in
         best_cost = cost0
