@@ -1,0 +1,100 @@
+"""Does a coarser plant time step change what pushes do? (issue 4: the 32-block speed target)
+
+    python benchmarks/time_step_check.py [--pushes 6] [--out benchmarks/results/time_step_check.json]
+
+Builds the ``sorting-32`` scenario (32 blocks in one packed cluster) with the arm and
+PushController (``ArmPushSim``) once per plant setting, executes the same pushes into the
+cluster (sampled by the planner's PushSampler from the initial state, seeded), and reports
+per setting the CPU seconds per simulated second and the final block poses' difference
+from the default setting (2 ms, 0.1 mm collision-height trim). Then 2 s with the arm
+holding: the largest resting-block drift.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+SETTINGS = {"default (2 ms, trim 0.1 mm)": {},
+            "4 ms, trim 0.1 mm": {"time_step": 0.004},
+            "4 ms, no trim": {"time_step": 0.004, "trim": 0.0}}
+
+
+def run(setting: dict, pushes: list) -> dict:
+    from rearrange_drake.scenario import LoadScenario
+    from rearrange_drake.systems.arm_sim import ArmPushSim
+    from rearrange_drake.systems.push_controller import PushCommand
+
+    scenario = LoadScenario(filename="sorting-32")
+    if "time_step" in setting:
+        scenario.plant_config.time_step = setting["time_step"]
+    if "trim" in setting:
+        scenario.block.collision_height_trim_m = setting["trim"]
+    sim = ArmPushSim(scenario)
+    x0 = sim.block_poses_world()
+    sim.settle(0.1)
+    rest = np.abs(sim.block_poses_world() - x0)[:, :2].max()
+    t_sim0, c0 = sim.time_s, time.process_time()
+    modes = []
+    for k, (start, direction, distance) in enumerate(pushes, start=1):
+        st = sim.execute(PushCommand(id=k, start_xy_m=start, direction=direction, distance_m=distance))
+        modes.append(st.mode + (f":{st.fault}" if st.fault else ""))
+    cpu_per_sim = (time.process_time() - c0) / (sim.time_s - t_sim0)
+    after = sim.block_poses_world()
+    sim.settle(2.0)
+    drift = np.abs(sim.block_poses_world() - after)[:, :2].max()
+    return {"cpu_s_per_sim_s": cpu_per_sim, "final": after.tolist(), "modes": modes,
+            "resting_drift_mm": 1e3 * float(drift), "initial_settle_mm": 1e3 * float(rest),
+            "sim_s": sim.time_s - t_sim0}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pushes", type=int, default=6)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "time_step_check.json"))
+    args = ap.parse_args()
+    from rearrange_drake.planning.actions import PushSampler
+    from rearrange_drake.scenario import LoadScenario, problem_to_world, scenario_task
+
+    scenario = LoadScenario(filename="sorting-32")
+    task = scenario_task(scenario)
+    mpu = problem_to_world(scenario, task.problem)
+    sampler = PushSampler(task.problem)
+    rng = np.random.default_rng(args.seed)
+    at = np.zeros(task.problem.num_blocks, dtype=bool)
+    pushes = []
+    while len(pushes) < args.pushes:
+        p = sampler.sample(task.initial_state, at, task.initial_state, rng, greedy=False, greedy_distance=0,
+                           random_distance=40.0)
+        if p is not None:
+            pushes.append(((p.start[0] * mpu, p.start[1] * mpu), tuple(map(float, p.direction)), 0.04))
+    results = {}
+    for name, setting in SETTINGS.items():
+        results[name] = run(setting, pushes)
+        print(f"{name}: {results[name]['cpu_s_per_sim_s']:.2f} CPU s per sim s, pushes {results[name]['modes']}",
+              flush=True)
+    ref = np.array(results["default (2 ms, trim 0.1 mm)"]["final"])
+    print("\n| setting | CPU s / sim s | block position vs default: mean / max (mm) | yaw vs default max (deg) "
+          "| resting drift over 2 s (mm) |")
+    print("|---|---|---|---|---|")
+    for name, r in results.items():
+        f = np.array(r["final"])
+        d = 1e3 * np.hypot(*(f[:, :2] - ref[:, :2]).T)
+        dyaw = np.degrees(np.abs((f[:, 2] - ref[:, 2] + np.pi / 4) % (np.pi / 2) - np.pi / 4))
+        r["vs_default_mm"] = {"mean": float(d.mean()), "max": float(d.max())}
+        r["vs_default_yaw_deg_max"] = float(dyaw.max())
+        print(f"| {name} | {r['cpu_s_per_sim_s']:.2f} | {d.mean():.2f} / {d.max():.2f} | {dyaw.max():.2f} | "
+              f"{r['resting_drift_mm']:.4f} |")
+    Path(args.out).write_text(json.dumps({"command": "python benchmarks/time_step_check.py " + " ".join(sys.argv[1:]),
+                                          "pushes": pushes, "results": results}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
