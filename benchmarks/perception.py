@@ -40,6 +40,7 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
@@ -159,8 +160,6 @@ def run_setting(setting, args, rng):
         t1 = time.perf_counter()
         data = image.data
         if setting.get("noise_std") or setting.get("blur_px"):  # a camera's blur and noise (not timed)
-            import cv2
-
             gray = cv2.cvtColor(data, cv2.COLOR_RGBA2GRAY).astype(np.float64)
             if setting.get("blur_px"):
                 gray = cv2.GaussianBlur(gray, (0, 0), setting["blur_px"])
@@ -175,8 +174,6 @@ def run_setting(setting, args, rng):
         t2 = time.perf_counter()
         labels = label_port.Eval(sensor_ctx).data[:, :, 0]
         # visibility from the label image
-        import cv2
-
         visible = np.zeros(n, dtype=bool)  # the whole face (tag and white margin) unhidden
         visible_square = np.zeros(n, dtype=bool)  # the tag's black square unhidden
         for k, (x, y, yaw) in enumerate(truth):

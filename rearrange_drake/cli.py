@@ -34,14 +34,49 @@ class _Parser(argparse.ArgumentParser):
 
 
 # --------------------------------------------------------------------------- option types
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
+def positive_number(unit: str):
+    """An option type: a finite number > 0, in ``unit`` (named in the error)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number of {unit}, got {text!r}") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"must be > 0 ({unit}), got {text}")
+        return v
+
+    return parse
+
+
+_positive_float = positive_number("seconds")
+
+
+def int_list(what: str):
+    """An option type: non-negative integers as ``0-19``, ``3,5,8`` or a mix (``0-4,10``),
+    each at most once; ``what`` names them in the error."""
+    def parse(text: str) -> list[int]:
+        out: list[int] = []
+        try:
+            for part in (p.strip() for p in text.split(",")):
+                if not part:
+                    continue
+                lo, sep, hi = part.partition("-")
+                if sep:
+                    a, b = int(lo), int(hi)
+                    if b < a:
+                        raise ValueError
+                    out.extend(range(a, b + 1))
+                else:
+                    out.append(int(part))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what} like 0-19 or 1,4,7, got {text!r}") from None
+        if not out:
+            raise argparse.ArgumentTypeError(f"must list at least one of the {what}")
+        if len(set(out)) != len(out):
+            raise argparse.ArgumentTypeError(f"lists one of the {what} twice: {text!r}")
+        return out
+
+    return parse
 
 
 def _int_at_least(lo: int):
@@ -143,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="workspace size in --units (default 420x310 mm)")
     p.add_argument("--units", choices=("mm", "cm", "m"), default="mm",
                    help="unit of --workspace and --block-size (default mm; the file is written in mm)")
-    p.add_argument("--block-size", type=_positive_float, metavar="L",
+    p.add_argument("--block-size", type=positive_number("length units"), metavar="L",
                    help="block side in --units (default 25.4 mm)")
     p.add_argument("--name", help="problem name (default word-<text>)")
     p.set_defaults(func=cmd_word)

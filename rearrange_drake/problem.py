@@ -18,13 +18,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from .errors import ProblemError
+from .files import read_yaml
 from .geometry import box_corners, boxes_overlap, first_free_pose
 
 KNOWN_LENGTH_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 VELOCITY_SETS = ("nesw", "oct", "com")
+BLOCK_REGIONS = ("inner", "workspace")  # where pushed blocks must stay (PlannerParams.block_region)
 
 
 # --------------------------------------------------------------------------- dataclasses
@@ -393,19 +394,8 @@ def resolve_problem_path(name_or_path: str) -> Path:
 def load_problem(name_or_path: str) -> Problem:
     """Load and validate a problem from a file path or a library name."""
     path = resolve_problem_path(name_or_path)
-    source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProblemError(source, "", f"cannot read file: {exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}: " if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ProblemError(source, "", f"invalid YAML: {where}{problem}") from None
-    return parse_problem(data, source=source, default_name=path.stem)
+    data = read_yaml(path, error=ProblemError)
+    return parse_problem(data, source=str(path), default_name=path.stem)
 
 
 def parse_problem(data: Any, *, source: str = "<problem>", default_name: str = "problem") -> Problem:
@@ -658,7 +648,7 @@ def _parse_planner(node: _Node, ascale: float) -> PlannerParams:
         time_limit_s=node.number("time_limit_s", d.time_limit_s, positive=True),
         local_search_steps=node.integer("local_search_steps", d.local_search_steps, lo=1),
         prepush_clearance=clearance,
-        block_region=node.string("block_region", d.block_region, choices=("workspace", "inner")),
+        block_region=node.string("block_region", d.block_region, choices=BLOCK_REGIONS),
     )
 
 

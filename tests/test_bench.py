@@ -1,7 +1,6 @@
 """rearrange bench / report: trial records, resumption, statistics, CLI errors."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -172,6 +171,10 @@ def test_report_cli_writes_markdown_and_plot(tmp_path):
     (["--problems", "sorting-25"], "--problems: unknown problem 'sorting-25'"),
     (["--algorithms", "ils,greedy"], "--algorithms: unknown algorithm 'greedy'"),
     (["--set", "rho=3"], "--set: unknown planner setting 'rho'"),
+    (["--set", "block_region=band"], "--set: block_region must be one of inner, workspace"),
+    (["--set", "local_search_steps=2.5"], "--set: local_search_steps must be an integer >= 1"),
+    (["--set", "greedy_probability=1.5"], "--set: greedy_probability must be a number in [0, 1]"),
+    (["--seeds", "3,3"], "lists one of the seeds twice"),
     (["--trials-per", "sorting-100=x"], "must be PROBLEM=N"),
     (["--problems", "sorting-24", "--trials-per", "sorting-100=3"], "'sorting-100' is not one of the --problems"),
     (["--ray-address", "auto"], "--ray-address: needs --executor ray"),

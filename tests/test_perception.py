@@ -339,7 +339,7 @@ def test_malformed_camera_file_names_the_field(tmp_path, edit, key):
 def test_camera_file_not_yaml_or_missing(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("width: [1, 2\n")
-    with pytest.raises(InputError, match="not valid YAML"):
+    with pytest.raises(InputError, match="invalid YAML"):
         load_camera_file(bad)
     with pytest.raises(InputError, match="camera file not found"):
         load_camera_file(tmp_path / "nope.yaml")

@@ -80,12 +80,11 @@ def run_campaign(folder: str, specs: list[TrialSpec], executor: Any, *, settings
     todo = pending(specs, finished)
     bar = _ProgressBar(progress, len(specs), len(done_here), sum(bool(r.get("solved")) for r in done_here.values()),
                        getattr(executor, "workers", 1))
-    summary = CampaignSummary(total=len(specs), skipped=len(done_here), finished=0, solved=bar.solved)
+    summary = CampaignSummary(total=len(specs), skipped=len(done_here), finished=0, solved=0)
 
     def on_record(spec: TrialSpec, record: dict[str, Any]) -> None:
         store.append(record)
         summary.finished += 1
-        summary.solved += int(bool(record["solved"]))
         bar.update(bool(record["solved"]))
 
     def on_error(spec: TrialSpec, exc: BaseException) -> None:
@@ -100,4 +99,5 @@ def run_campaign(folder: str, specs: list[TrialSpec], executor: Any, *, settings
     finally:
         bar.update(force=True)
         bar.close()
+    summary.solved = bar.solved
     return summary

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import resource
@@ -10,7 +11,7 @@ from dataclasses import replace
 from typing import Any
 
 from ..planning.planner import Planner
-from ..problem import PlannerParams, load_problem
+from ..problem import BLOCK_REGIONS, VELOCITY_SETS, PlannerParams, load_problem
 from .spec import TrialSpec
 
 RECORD_VERSION = 1
@@ -19,11 +20,35 @@ OVERRIDABLE = ("velocity_set", "greedy_distance", "random_distance", "greedy_pro
                "local_search_steps", "prepush_clearance", "block_region")
 
 
+def check_override(key: str, value: Any) -> None:
+    """Raise ValueError unless ``value`` is valid for planner parameter ``key``."""
+    if key not in OVERRIDABLE:
+        raise ValueError(f"unknown planner setting {key!r} (one of {', '.join(OVERRIDABLE)})")
+    choices = {"velocity_set": VELOCITY_SETS, "block_region": BLOCK_REGIONS}.get(key)
+    if choices is not None:
+        if value not in choices:
+            raise ValueError(f"{key} must be one of {', '.join(choices)}, got {value!r}")
+        return
+    if key == "prepush_clearance" and value is None:
+        return
+    number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if key == "local_search_steps":
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+            raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
+    elif key == "greedy_probability":
+        if not (number and 0.0 <= value <= 1.0):
+            raise ValueError(f"{key} must be a number in [0, 1], got {value!r}")
+    elif key == "prepush_clearance":
+        if not (number and value >= 0.0):
+            raise ValueError(f"{key} must be a number >= 0 or null, got {value!r}")
+    elif not (number and value > 0.0):
+        raise ValueError(f"{key} must be a number > 0, got {value!r}")
+
+
 def planner_params(base: PlannerParams, overrides: dict[str, Any]) -> PlannerParams:
-    """``base`` with the campaign's overrides applied (keys from :data:`OVERRIDABLE`)."""
-    unknown = set(overrides) - set(OVERRIDABLE)
-    if unknown:
-        raise ValueError(f"unknown planner setting(s): {', '.join(sorted(unknown))}")
+    """``base`` with the campaign's overrides applied (checked by :func:`check_override`)."""
+    for key, value in overrides.items():
+        check_override(key, value)
     return replace(base, **overrides)
 
 

@@ -22,27 +22,6 @@ def _list(text: str) -> list[str]:
     return items
 
 
-def _seeds(text: str) -> list[int]:
-    """``0-19``, ``3,5,8`` or a mix (``0-4,10``)."""
-    out: list[int] = []
-    try:
-        for part in _list(text):
-            if "-" in part:
-                a, b = (int(x) for x in part.split("-", 1))
-                if b < a:
-                    raise ValueError
-                out.extend(range(a, b + 1))
-            else:
-                out.append(int(part))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be seeds like 0-19 or 1,4,7, got {text!r}") from None
-    if any(s < 0 for s in out):
-        raise argparse.ArgumentTypeError("seeds must be >= 0")
-    if len(set(out)) != len(out):
-        raise argparse.ArgumentTypeError("a seed is listed twice")
-    return out
-
-
 def _per_problem(text: str) -> dict[str, int]:
     out = {}
     for part in _list(text):
@@ -66,7 +45,7 @@ def _setting(text: str) -> tuple[str, Any]:
 
 
 def register(subs) -> None:
-    from ..cli import _int_at_least, _positive_float
+    from ..cli import _int_at_least, _positive_float, int_list
 
     p = subs.add_parser(
         "bench", help="run benchmark trials (problems x algorithms) into a results folder",
@@ -82,7 +61,7 @@ def register(subs) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--trials", type=_int_at_least(1), default=20, metavar="N",
                    help="trials per problem and algorithm: seeds 0..N-1 (default 20)")
-    g.add_argument("--seeds", type=_seeds, metavar="LIST", help="explicit seeds, e.g. 0-19 or 3,5,8")
+    g.add_argument("--seeds", type=int_list("seeds"), metavar="LIST", help="explicit seeds, e.g. 0-19 or 3,5,8")
     p.add_argument("--trials-per", type=_per_problem, default={}, metavar="P=N,...",
                    help="fewer or more trials for some problems, e.g. sorting-100=10 (seeds 0..N-1)")
     p.add_argument("--workers", type=_int_at_least(1), metavar="N",
@@ -121,7 +100,7 @@ def cmd_bench(args) -> int:
     from ..bench.campaign import run_campaign
     from ..bench.executors import LocalExecutor, RayExecutor
     from ..bench.spec import PAPER_PROBLEMS, check_algorithms, check_problems, trial_specs
-    from ..bench.trial import OVERRIDABLE
+    from ..bench.trial import check_override
 
     problems = check_problems(args.problems or list(PAPER_PROBLEMS))
     algorithms = check_algorithms(args.algorithms)
@@ -130,8 +109,10 @@ def cmd_bench(args) -> int:
             raise InputError("", "--trials-per", f"{name!r} is not one of the --problems")
     planner = {}
     for key, value in args.settings:
-        if key not in OVERRIDABLE:
-            raise InputError("", "--set", f"unknown planner setting {key!r} (one of {', '.join(OVERRIDABLE)})")
+        try:
+            check_override(key, value)
+        except ValueError as exc:
+            raise InputError("", "--set", str(exc)) from None
         planner[key] = value
     if args.ray_address and args.executor != "ray":
         raise InputError("", "--ray-address", "needs --executor ray")

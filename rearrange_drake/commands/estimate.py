@@ -10,39 +10,6 @@ import argparse
 import math
 
 
-def _ids(text: str) -> list[int]:
-    """``0-31`` or ``0,1,5`` or ``0-7,12``."""
-    out: list[int] = []
-    try:
-        for part in text.split(","):
-            part = part.strip()
-            if not part:
-                continue
-            if "-" in part[1:]:
-                lo, hi = part.split("-", 1)
-                a, b = int(lo), int(hi)
-                if b < a:
-                    raise argparse.ArgumentTypeError(f"range {part!r} is empty")
-                out.extend(range(a, b + 1))
-            else:
-                out.append(int(part))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be ids like 0-31 or 0,1,5, got {text!r}") from None
-    if not out or min(out) < 0:
-        raise argparse.ArgumentTypeError(f"must be non-negative ids like 0-31 or 0,1,5, got {text!r}")
-    return sorted(set(out))
-
-
-def _metres(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a length in metres, got {text!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0 (metres), got {text}")
-    return v
-
-
 def _finite(text: str) -> float:
     try:
         v = float(text)
@@ -54,6 +21,8 @@ def _finite(text: str) -> float:
 
 
 def register(subs) -> None:
+    from ..cli import int_list, positive_number
+
     p = subs.add_parser(
         "estimate", help="print the block poses seen in one camera image (JSON)",
         description="Detect the blocks' tag36h11 AprilTags in IMAGE and print their planar poses "
@@ -63,9 +32,9 @@ def register(subs) -> None:
                     "top tags at z = block height.")
     p.add_argument("image", metavar="IMAGE", help="image file (PNG, JPEG, ...; colour or gray)")
     p.add_argument("--camera", required=True, metavar="CAMERA.yaml", help="camera file: intrinsics and pose")
-    p.add_argument("--block-size-m", type=_metres, default=0.0254, metavar="L",
+    p.add_argument("--block-size-m", type=positive_number("metres"), default=0.0254, metavar="L",
                    help="block side in metres (default 0.0254); the tag's black square is 0.8 of it")
-    p.add_argument("--ids", type=_ids, metavar="IDS",
+    p.add_argument("--ids", type=int_list("ids"), metavar="IDS",
                    help="block ids in the scene, e.g. 0-31; other ids are rejected as unknown (default: any)")
     p.add_argument("--face", choices=("auto", "bottom", "top"), default="auto",
                    help="which faces' tags the camera sees (default auto: bottom if it looks up)")

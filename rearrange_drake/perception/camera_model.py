@@ -25,6 +25,7 @@ import numpy as np
 import yaml
 
 from ..errors import InputError
+from ..files import read_yaml
 
 
 def rpy_to_matrix(rpy_rad) -> np.ndarray:
@@ -233,20 +234,7 @@ def parse_camera_dict(data, source: str = "<camera>") -> CameraModel:
 
 def load_camera_file(path) -> CameraModel:
     """Read a camera file (YAML, see the module docstring); ``InputError`` on any fault."""
-    source = str(path)
-    try:
-        text = Path(path).read_text()
-    except FileNotFoundError:
-        raise InputError(source, "", "camera file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(source, "", f"cannot read camera file: {exc.__class__.__name__}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise InputError(source, "", f"not valid YAML{where}") from None
-    return parse_camera_dict(data, source)
+    return parse_camera_dict(read_yaml(path, what="camera file"), str(path))
 
 
 def write_camera_file(model: CameraModel, path, *, header: str = "") -> None:

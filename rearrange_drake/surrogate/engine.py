@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..goals import Goals
-from ..problem import SurrogateParams, Task
+from ..problem import BLOCK_REGIONS, SurrogateParams, Task
 
 STATUS_NAMES = {0: "ok", 1: "start_in_collision", 2: "block_out_of_bounds", 3: "pusher_at_boundary"}
 
@@ -200,7 +200,6 @@ def _unit(direction) -> tuple[float, float]:
 
 
 ENGINES = {"quasistatic": QuasiStaticEngine}
-BLOCK_REGIONS = ("workspace", "inner")
 
 
 def block_bounds(problem, region: str) -> tuple[float, float, float, float]:
