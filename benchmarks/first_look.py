@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numba
 
-from rearrange_drake.planning import Planner
-from rearrange_drake.problem import load_problem
+from rearrange_drake.core.planning import Planner
+from rearrange_drake.core.problem import load_problem
 
 HERE = Path(__file__).resolve().parent
 PROBLEMS = ["singulate-33", "separate-25", "character", "sorting-24", "sorting-100"]

@@ -12,7 +12,7 @@ inside the image and at least 99 % of the face's pixels in the camera's label im
 its block (so the arm hiding a tag from the overhead camera makes it not visible). Detection
 rate = visible tags estimated / tags visible; also reported over tags whose black square alone
 is visible (the margin may be hidden), and the count of tags estimated although not visible.
-Settings: the default under-table camera and the overhead camera (``rearrange_drake.perception
+Settings: the default under-table camera and the overhead camera (``rearrange_drake.robot.perception
 .cameras``), each with the arm at home and with the arm reaching over the workspace (its fence
 tip 4 cm above the table at a random point of the inner region, solved by IK per frame); plus
 the packed initial state of sorting-32 (every yaw 0: edges aligned with the pixel grid), the
@@ -62,14 +62,14 @@ def random_poses(rng, n, half_extent_m, min_gap_m):
 
 
 def build(setting: dict, cache_dir):
-    from rearrange_drake.perception.cameras import overhead_camera, under_table_camera
-    from rearrange_drake.scenario import LoadScenario
-    from rearrange_drake.station import MakeRearrangementStation
+    from rearrange_drake.robot.perception.cameras import overhead_camera, under_table_camera
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.station import MakeRearrangementStation
 
     scenario = LoadScenario(filename="sorting-32")
     scenario.estimator = "apriltag"
     if setting["camera"] == "scenario":  # the scenario file's own (first) camera
-        from rearrange_drake.scenario import camera_configs
+        from rearrange_drake.robot.scenario import camera_configs
 
         config = next(iter(camera_configs(scenario).values()))
     else:
@@ -102,11 +102,11 @@ def arm_over_table_ik(plant, plant_context, target_xyz, q0):
 def run_setting(setting, args, rng):
     from pydrake.math import RigidTransform, RotationMatrix
 
-    from rearrange_drake.perception.camera_model import camera_model_from_config
-    from rearrange_drake.perception.detection import make_detector
-    from rearrange_drake.perception.fusion import CameraView, estimate_frame
-    from rearrange_drake.perception.plane_pose import tag_corners_in_block
-    from rearrange_drake.problem import load_problem
+    from rearrange_drake.robot.perception.camera_model import camera_model_from_config
+    from rearrange_drake.robot.perception.detection import make_detector
+    from rearrange_drake.robot.perception.fusion import CameraView, estimate_frame
+    from rearrange_drake.robot.perception.plane_pose import tag_corners_in_block
+    from rearrange_drake.core.problem import load_problem
 
     scenario, config, diagram = build(setting, args.cache)
     name = config.name
@@ -238,9 +238,9 @@ def sim_overhead(args):
     with the ground-truth estimator and with the AprilTag estimator (render + estimate at 10 Hz)."""
     from pydrake.systems.analysis import Simulator
 
-    from rearrange_drake.perception.cameras import under_table_camera
-    from rearrange_drake.scenario import LoadScenario
-    from rearrange_drake.station import MakeRearrangementStation
+    from rearrange_drake.robot.perception.cameras import under_table_camera
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.station import MakeRearrangementStation
 
     out = {}
     for estimator in ("ground_truth", "apriltag"):

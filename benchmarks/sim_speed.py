@@ -4,7 +4,7 @@ For 8, 32 and 100 blocks with the arm, at the default settings (time step 2 ms, 
 hydroelastic with fallback, table contact a rigid half space): the arm either holds its home
 posture, or moves (a joint-space sinusoid in free space above the blocks: joint 1 +-0.4 rad,
 joint 2 +-0.1 rad, period 2 s), or pushes (the controller helper's PushController via
-``rearrange_drake.systems.arm_sim.ArmPushSim`` executes two pushes into the cluster, ``PUSHES``;
+``rearrange_drake.robot.systems.arm_sim.ArmPushSim`` executes two pushes into the cluster, ``PUSHES``;
 the simulated time is whatever the two pushes take, and "drift" is then the largest block motion). Each configuration runs in a fresh process pinned to one core
 (``taskset``, when available); each run builds the station, simulates 0.1 s of warm-up, then
 times ``--sim-s`` simulated seconds; the figure is the median over ``--repeats`` runs. CPU time
@@ -52,7 +52,7 @@ def _problem_for(n: int) -> str:
     if n == 100:
         return "sorting-100"
     if n == 8:
-        from rearrange_drake.problem import resolve_problem_path
+        from rearrange_drake.core.problem import resolve_problem_path
 
         text = resolve_problem_path("sorting-32").read_text()
         text = text.replace("count: 8", "count: 2").replace("name: sorting-32", "name: sorting-8")
@@ -69,8 +69,8 @@ def run_one(n: int, arm: str, sim_s: float, setting: dict) -> dict:
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
-    from rearrange_drake.scenario import LoadScenario
-    from rearrange_drake.station import MakeRearrangementStation
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.station import MakeRearrangementStation
 
     scenario = LoadScenario(filename="sorting-32")  # default settings; the problem is replaced below
     scenario.problem = _problem_for(n)
@@ -135,8 +135,8 @@ def _run_pushing(n: int, scenario, setting: dict) -> dict:
     """The arm under the controller helper's PushController executing ``PUSHES``."""
     import numpy as np
 
-    from rearrange_drake.systems.arm_sim import ArmPushSim
-    from rearrange_drake.systems.push_controller import PushCommand
+    from rearrange_drake.robot.systems.arm_sim import ArmPushSim
+    from rearrange_drake.robot.systems.push_controller import PushCommand
 
     t_build = time.perf_counter()
     sim = ArmPushSim(scenario)

@@ -26,9 +26,9 @@ SETTINGS = {"default (2 ms, trim 0.1 mm)": {},
 
 
 def run(setting: dict, pushes: list) -> dict:
-    from rearrange_drake.scenario import LoadScenario
-    from rearrange_drake.systems.arm_sim import ArmPushSim
-    from rearrange_drake.systems.push_controller import PushCommand
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.systems.arm_sim import ArmPushSim
+    from rearrange_drake.robot.systems.push_controller import PushCommand
 
     scenario = LoadScenario(filename="sorting-32")
     if "time_step" in setting:
@@ -59,8 +59,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "time_step_check.json"))
     args = ap.parse_args()
-    from rearrange_drake.planning.actions import PushSampler
-    from rearrange_drake.scenario import LoadScenario, problem_to_world, scenario_task
+    from rearrange_drake.core.planning.actions import PushSampler
+    from rearrange_drake.robot.scenario import LoadScenario, problem_to_world, scenario_task
 
     scenario = LoadScenario(filename="sorting-32")
     task = scenario_task(scenario)

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence, TextIO
 
-from .errors import InputError
+from .core.errors import InputError
 
 PROG = "rearrange"
 EXIT_SOLVED, EXIT_UNSOLVED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -223,8 +223,8 @@ class Progress:
 
 # --------------------------------------------------------------------------- commands
 def cmd_plan(args: argparse.Namespace) -> int:
-    from .planning import Planner
-    from .problem import load_problem
+    from .core.planning import Planner
+    from .core.problem import load_problem
 
     for opt, path in (("--out", args.out), ("--render", args.render)):
         if path is not None:
@@ -250,12 +250,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         progress.close()
 
     if args.out is not None:
-        from .plan_io import plan_to_json, write_json_atomic
+        from .core.plan_io import plan_to_json, write_json_atomic
 
         write_json_atomic(plan_to_json(result, task, include_states=args.states), args.out)
         info(f"wrote {args.out}")
     if args.render is not None:
-        from .render import render_task
+        from .core.render import render_task
 
         status = "solved" if result.solved else "not solved"
         render_task(task, result.initial_state, result.final_state, args.render, pushes=result.steps,
@@ -271,7 +271,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_problems(args: argparse.Namespace) -> int:
-    from .library import format_library_table, library_table
+    from .core.library import format_library_table, library_table
 
     rows = library_table()
     if args.json:
@@ -285,8 +285,8 @@ _MM_PER = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 
 
 def cmd_word(args: argparse.Namespace) -> int:
-    from .problem import parse_problem
-    from .words import make_word_problem, write_problem
+    from .core.problem import parse_problem
+    from .core.words import make_word_problem, write_problem
 
     check_writable(args.out, "--out")
     scale = _MM_PER[args.units]

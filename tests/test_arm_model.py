@@ -10,8 +10,8 @@ import pytest
 from pydrake.math import RollPitchYaw  # noqa: E402
 from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
 
-from rearrange_drake import arm_model as am  # noqa: E402
-from rearrange_drake.problem import load_problem  # noqa: E402
+from rearrange_drake.robot import arm_model as am  # noqa: E402
+from rearrange_drake.core.problem import load_problem  # noqa: E402
 
 
 def _arm_plant(**kw):
@@ -120,7 +120,7 @@ _SDF_SCRIPT = """
 import json, sys, numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from rearrange_drake import arm_model as am
+from rearrange_drake.robot import arm_model as am
 plant = MultibodyPlant(0.0)
 (inst,) = Parser(plant).AddModelsFromString(am.arm_sdf(), "sdf")
 plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0"))

@@ -17,7 +17,7 @@ from rearrange_drake.bench.spec import TrialSpec, trial_specs
 from rearrange_drake.bench.stats import censored_quantile, wilson_interval
 from rearrange_drake.bench.trial import run_trial
 from rearrange_drake.cli import main
-from rearrange_drake.errors import InputError
+from rearrange_drake.core.errors import InputError
 
 TINY = ["--problems", "character,sorting-24", "--algorithms", "ils,egreedy", "--max-iterations", "30",
         "--time-limit", "60"]

@@ -15,9 +15,9 @@ from pathlib import Path
 import pytest
 
 from rearrange_drake.cli import main
-from rearrange_drake.errors import InputError
-from rearrange_drake.plan_io import read_plan, task_from_plan, write_json_atomic
-from rearrange_drake.problem import library_names, load_problem
+from rearrange_drake.core.errors import InputError
+from rearrange_drake.core.plan_io import read_plan, task_from_plan, write_json_atomic
+from rearrange_drake.core.problem import library_names, load_problem
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -268,7 +268,7 @@ def test_render_writes_png(tiny, tmp_path, capsys):
 
 
 def test_render_task_direct(tmp_path):
-    from rearrange_drake.render import render_task
+    from rearrange_drake.core.render import render_task
 
     task = load_problem("separate-25").make_task(0)
     png = render_task(task, task.initial_state, task.initial_state, tmp_path / "sep.png", title="t")

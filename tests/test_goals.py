@@ -8,7 +8,7 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 
 from conftest import make_problem
-from rearrange_drake.goals import Goals, hungarian
+from rearrange_drake.core.goals import Goals, hungarian
 
 
 def wdist(p, g, w, m):
@@ -134,7 +134,7 @@ def test_hungarian_rectangular(rng):
 
 
 def test_incremental_tracker_matches_full_cost(rng):
-    from rearrange_drake.goals import total_cost, tracker_init, tracker_update
+    from rearrange_drake.core.goals import total_cost, tracker_init, tracker_update
 
     p = make_problem([{"name": "a", "count": 6}, {"name": "b", "count": 5}],
                      [{"blocks": {"class": "a"}, "type": "assignment",

@@ -7,8 +7,8 @@ from drake import lcmt_iiwa_command, lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 
-from rearrange_drake.scenario import LoadScenario
-from rearrange_drake.station import IIWA_COMMAND_CHANNEL, IIWA_OUTPUTS, IIWA_STATUS_CHANNEL, MakeRearrangementStation
+from rearrange_drake.robot.scenario import LoadScenario
+from rearrange_drake.robot.station import IIWA_COMMAND_CHANNEL, IIWA_OUTPUTS, IIWA_STATUS_CHANNEL, MakeRearrangementStation
 
 
 def _status(utime, q_cmd, q, v, tau_cmd, tau, tau_ext):
@@ -76,7 +76,7 @@ def test_hardware_station_uses_the_default_bus_and_rejects_a_missing_one():
     assert station.GetInputPort("iiwa.position").size() == 7
     assert station._lcm.get_lcm_url() == "memq://"
 
-    from rearrange_drake.errors import InputError
+    from rearrange_drake.core.errors import InputError
 
     bad = LoadScenario(filename="smoke")
     bad.lcm_buses = {}

@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 import yaml
 
-from rearrange_drake import font
-from rearrange_drake.errors import ProblemError
-from rearrange_drake.geometry import box_corners
-from rearrange_drake.library import format_library_table, library_table
-from rearrange_drake.problem import _COLORS, library_dir, library_names, load_problem, parse_problem
-from rearrange_drake.words import make_character_problem, make_word_problem, write_problem
+from rearrange_drake.core import font
+from rearrange_drake.core.errors import ProblemError
+from rearrange_drake.core.geometry import box_corners
+from rearrange_drake.core.library import format_library_table, library_table
+from rearrange_drake.core.data_paths import library_dir
+from rearrange_drake.core.problem import _COLORS, library_names, load_problem, parse_problem
+from rearrange_drake.core.words import make_character_problem, make_word_problem, write_problem
 
 LETTERS = [f"character-{c}" for c in string.ascii_uppercase]
 PAPER = ["singulate-33", "separate-25", "sorting-24", "sorting-100", "sorting-32", "word-icra"]

@@ -11,10 +11,10 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
-from rearrange_drake.block_models import (RATTLE_ASYMMETRY_M, TEXTURE_PIXELS, AddBlock, BlockSpec,
+from rearrange_drake.robot.block_models import (RATTLE_ASYMMETRY_M, TEXTURE_PIXELS, AddBlock, BlockSpec,
                                           default_cache_dir, hex_to_rgb, write_block_model)
-from rearrange_drake.station import models_dir
-from rearrange_drake.tags import TAG_FRACTION, bottom_tag_image, tag_corners_block_frame, tag_image
+from rearrange_drake.core.data_paths import models_dir
+from rearrange_drake.robot.tags import TAG_FRACTION, bottom_tag_image, tag_corners_block_frame, tag_image
 
 
 def _spec(block_id=3, **kw):
@@ -39,7 +39,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.geometry import Role
-from rearrange_drake.station import AddRearrangementPackage
+from rearrange_drake.robot.station import AddRearrangementPackage
 builder = DiagramBuilder()
 plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.002), builder)
 parser = Parser(plant)
@@ -91,7 +91,7 @@ def test_model_files_parse_and_match_the_station_models(tmp_path):
     assert run.returncode == 0, run.stderr
     parsed = json.loads(run.stdout.strip().splitlines()[-1])
 
-    from rearrange_drake.scenario import TableConfig
+    from rearrange_drake.robot.scenario import TableConfig
 
     table = TableConfig()
     assert parsed["table"]["collisions"] == 0 and parsed["table"]["frame"]

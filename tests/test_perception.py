@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 from rearrange_drake.cli import main
-from rearrange_drake.errors import InputError
-from rearrange_drake.perception.camera_model import (CameraModel, load_camera_file, parse_camera_dict,
+from rearrange_drake.core.errors import InputError
+from rearrange_drake.robot.perception.camera_model import (CameraModel, load_camera_file, parse_camera_dict,
                                                      rpy_to_matrix)
-from rearrange_drake.perception.estimates import EstimatedPoses
-from rearrange_drake.perception.fusion import CameraView, PoseTracker, default_view, estimate_frame
-from rearrange_drake.perception.plane_pose import tag_corners_in_block
-from rearrange_drake.perception.synthetic import face_texture, render_tags
+from rearrange_drake.robot.perception.estimates import EstimatedPoses
+from rearrange_drake.robot.perception.fusion import CameraView, PoseTracker, default_view, estimate_frame
+from rearrange_drake.robot.perception.plane_pose import tag_corners_in_block
+from rearrange_drake.robot.perception.synthetic import face_texture, render_tags
 
 REPO = Path(__file__).resolve().parents[1]
 L = 0.0254  # block side, m
@@ -81,7 +81,7 @@ def view(cam):
 
 # --------------------------------------------------------------------------- conventions
 def test_corner_convention_matches_tags_module():
-    from rearrange_drake import tags
+    from rearrange_drake.robot import tags
 
     for face in ("top", "bottom"):
         np.testing.assert_allclose(tag_corners_in_block(face, tags.TAG_FRACTION * L),
@@ -143,7 +143,7 @@ def test_wrong_plane_height_shifts_the_estimate(rng):
 
 
 def test_rays_that_miss_the_plane_give_no_pose():
-    from rearrange_drake.perception.plane_pose import planar_tag_pose, planar_tag_poses
+    from rearrange_drake.robot.perception.plane_pose import planar_tag_pose, planar_tag_poses
 
     corners = np.array([[300.0, 220.0], [340.0, 220.0], [340.0, 260.0], [300.0, 260.0]])
     assert planar_tag_pose(UNDER, corners, plane_z_m=-1.0, face="bottom", tag_side_m=TAG) is None  # behind
@@ -270,8 +270,8 @@ def test_two_cameras_fuse_and_disagreeing_cameras_are_rejected(rng):
 
 # --------------------------------------------------------------------------- camera files
 def test_example_camera_file_matches_the_default_camera():
-    from rearrange_drake.perception.camera_model import camera_model_from_config
-    from rearrange_drake.perception.cameras import under_table_camera
+    from rearrange_drake.robot.perception.camera_model import camera_model_from_config
+    from rearrange_drake.robot.perception.cameras import under_table_camera
 
     m = load_camera_file(REPO / "models" / "cameras" / "under_table.yaml")
     d = camera_model_from_config(under_table_camera())
@@ -288,7 +288,7 @@ def test_camera_model_from_config_and_rpy_match_drake():
 
     rpy = (0.3, -0.7, 2.1)
     np.testing.assert_allclose(rpy_to_matrix(rpy), RollPitchYaw(*rpy).ToRotationMatrix().matrix(), atol=1e-12)
-    from rearrange_drake.perception.camera_model import DRAKE_RENDER_SHIFT_PX, camera_model_from_config
+    from rearrange_drake.robot.perception.camera_model import DRAKE_RENDER_SHIFT_PX, camera_model_from_config
 
     cfg = CameraConfig(width=320, height=200)
     cfg.X_PB = Transform(RigidTransform(RollPitchYaw(*rpy), [0.1, 0.2, -0.3]))
@@ -416,7 +416,7 @@ def test_apriltag_estimator_system_never_stalls(rng):
     from pydrake.common.value import AbstractValue
     from pydrake.systems.analysis import Simulator
 
-    from rearrange_drake.perception.estimator import AprilTagPoseEstimator
+    from rearrange_drake.robot.perception.estimator import AprilTagPoseEstimator
 
     blocks = random_blocks(rng, 3)
     system = AprilTagPoseEstimator([UNDER], [0, 1, 2, 3], L)  # block 3 never in view
@@ -448,7 +448,7 @@ def test_ground_truth_estimator_and_wiring():
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from rearrange_drake.perception.wiring import AddPoseEstimator
+    from rearrange_drake.robot.perception.wiring import AddPoseEstimator
 
     builder = DiagramBuilder()
     src = builder.AddSystem(ConstantVectorSource([0.1, 0.2, 3.5, -0.1, 0.0, math.pi]))

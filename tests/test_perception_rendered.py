@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from rearrange_drake.perception.cameras import overhead_camera, under_table_camera
+from rearrange_drake.robot.perception.cameras import overhead_camera, under_table_camera
 
 
 def _station(tmp_path, *, estimator, cameras, yaw_deg=(10.0, -35.0, 62.0, 171.0)):
-    from rearrange_drake.scenario import LoadScenario, scenario_task
-    from rearrange_drake.station import MakeRearrangementStation
+    from rearrange_drake.robot.scenario import LoadScenario, scenario_task
+    from rearrange_drake.robot.station import MakeRearrangementStation
 
     scenario = LoadScenario(filename="smoke")
     scenario.estimator = estimator

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import yaml
 
-from rearrange_drake.errors import ProblemError
-from rearrange_drake.geometry import box_corners, boxes_overlap
-from rearrange_drake.problem import load_problem, parse_problem
+from rearrange_drake.core.errors import ProblemError
+from rearrange_drake.core.geometry import box_corners, boxes_overlap
+from rearrange_drake.core.problem import load_problem, parse_problem
 
 
 def small_problem() -> dict:

@@ -18,8 +18,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, StateInterpolatorWithDiscreteDerivative
 
-from rearrange_drake import arm_model as am
-from rearrange_drake.systems.push_controller import (MakeArmControllerPlant, PushCommand, PushController,
+from rearrange_drake.robot import arm_model as am
+from rearrange_drake.robot.systems.push_controller import (MakeArmControllerPlant, PushCommand, PushController,
                                                      PushControllerParams)
 
 SIDE = 0.0254

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from rearrange_drake import arm_model
-from rearrange_drake.errors import InputError
-from rearrange_drake.scenario import (LoadScenario, Scenario, camera_configs, problem_to_world, scenario_problem,
+from rearrange_drake.robot import arm_model
+from rearrange_drake.core.errors import InputError
+from rearrange_drake.robot.scenario import (LoadScenario, Scenario, camera_configs, problem_to_world, scenario_problem,
                                       scenario_task, scenarios_dir)
 
 

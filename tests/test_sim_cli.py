@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rearrange_drake.cli import main
-from rearrange_drake.station import models_dir
+from rearrange_drake.core.data_paths import models_dir
 
 SMOKE_PROBLEM = str(models_dir() / "problems" / "smoke-4.yaml")
 

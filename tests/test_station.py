@@ -10,8 +10,8 @@ import pytest
 
 from pydrake.systems.analysis import Simulator
 
-from rearrange_drake.scenario import LoadScenario, scenario_task
-from rearrange_drake.station import IIWA_OUTPUTS, MakeRearrangementStation
+from rearrange_drake.robot.scenario import LoadScenario, scenario_task
+from rearrange_drake.robot.station import IIWA_OUTPUTS, MakeRearrangementStation
 
 
 @pytest.fixture(scope="module")
@@ -129,8 +129,8 @@ import sys
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
-from rearrange_drake.scenario import LoadScenario
-from rearrange_drake.station import MakeRearrangementStation
+from rearrange_drake.robot.scenario import LoadScenario
+from rearrange_drake.robot.station import MakeRearrangementStation
 meshcat = Meshcat()
 scenario = LoadScenario(filename="smoke")
 scenario.cameras = {}
@@ -168,7 +168,7 @@ def test_apriltag_estimator_wired_to_the_under_table_camera(cache_dir):
 
     no_camera = LoadScenario(filename="smoke")
     no_camera.estimator, no_camera.cameras = "apriltag", {}
-    from rearrange_drake.errors import InputError
+    from rearrange_drake.core.errors import InputError
 
     with pytest.raises(InputError, match="estimator"):
         MakeRearrangementStation(no_camera, block_cache_dir=cache_dir)

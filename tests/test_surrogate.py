@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from conftest import make_problem
-from rearrange_drake.geometry import boxes_overlap, max_overlap
-from rearrange_drake.planning.actions import PushSampler
-from rearrange_drake.problem import load_problem
-from rearrange_drake.surrogate import QuasiStaticEngine
+from rearrange_drake.core.geometry import boxes_overlap, max_overlap
+from rearrange_drake.core.planning.actions import PushSampler
+from rearrange_drake.core.problem import load_problem
+from rearrange_drake.core.surrogate import QuasiStaticEngine
 
 OVERLAP_TOL = 0.02  # length units (4-unit blocks): 0.5% of a side
 
@@ -173,7 +173,7 @@ def test_sampled_prepush_poses_are_collision_free_and_hit_their_block(packed):
 
 @pytest.mark.parametrize("engine_name", ["quasistatic", "box2d"])
 def test_block_region_inner_keeps_blocks_out_of_the_band_but_not_the_pusher(engine_name):
-    from rearrange_drake.surrogate.engine import make_engine
+    from rearrange_drake.core.surrogate.engine import make_engine
 
     # 40 x 40 workspace, band 2: the inner region ends at x = 18. A block at x = 14 (right face 16)
     p = make_problem([{"name": "a", "count": 1}], single_goal(), initial={"poses": [[14, 0, 0]]})
@@ -196,7 +196,7 @@ def test_block_region_inner_keeps_blocks_out_of_the_band_but_not_the_pusher(engi
 def test_planner_params_block_region_reaches_the_engine():
     from dataclasses import replace
 
-    from rearrange_drake.planning import Planner
+    from rearrange_drake.core.planning import Planner
 
     task = load_problem("sorting-24").make_task(0)
     assert Planner(task).engine.block_region == "inner"  # the default
@@ -207,7 +207,7 @@ def test_planner_params_block_region_reaches_the_engine():
 
 @pytest.mark.parametrize("engine_name", ["quasistatic", "box2d"])
 def test_a_block_already_past_its_region_can_be_pushed_back_but_not_further_out(engine_name):
-    from rearrange_drake.surrogate.engine import make_engine
+    from rearrange_drake.core.surrogate.engine import make_engine
 
     # inner region ends at x = 18; this block reaches 18.5 (e.g. left there by settling)
     p = make_problem([{"name": "a", "count": 1}], single_goal(), initial={"poses": [[16.5, 0, 0]]})

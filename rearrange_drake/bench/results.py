@@ -14,8 +14,8 @@ import os
 from pathlib import Path
 from typing import Any, Iterable
 
-from ..errors import InputError
-from ..plan_io import write_json_atomic
+from ..core.errors import InputError
+from ..core.plan_io import write_json_atomic
 
 CAMPAIGN_FILE = "campaign.json"
 TRIALS_FILE = "trials.jsonl"

@@ -11,9 +11,9 @@ import string
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ..errors import InputError
-from ..planning.planner import ALGORITHMS
-from ..problem import library_names, resolve_problem_path
+from ..core.errors import InputError
+from ..core.planning.planner import ALGORITHMS
+from ..core.problem import library_names, resolve_problem_path
 
 PAPER_PROBLEMS = ("singulate-33", "separate-25", "character", "sorting-24", "sorting-100")
 LETTERS = string.ascii_uppercase

@@ -10,8 +10,8 @@ import time
 from dataclasses import replace
 from typing import Any
 
-from ..planning.planner import Planner
-from ..problem import BLOCK_REGIONS, VELOCITY_SETS, PlannerParams, load_problem
+from ..core.planning.planner import Planner
+from ..core.problem import BLOCK_REGIONS, VELOCITY_SETS, PlannerParams, load_problem
 from .spec import TrialSpec
 
 RECORD_VERSION = 1

@@ -10,7 +10,7 @@ import shlex
 import sys
 from typing import Any
 
-from ..errors import InputError
+from ..core.errors import InputError
 
 EXIT_OK, EXIT_TRIAL_ERRORS, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 

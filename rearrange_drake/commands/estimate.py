@@ -49,7 +49,7 @@ def _read_image(path: str):
     import cv2
     import numpy as np
 
-    from ..errors import InputError
+    from ..core.errors import InputError
 
     try:
         with open(path, "rb") as f:
@@ -69,10 +69,10 @@ def _read_image(path: str):
 def cmd_estimate(args) -> int:
     import json
 
-    from ..errors import InputError
-    from ..perception.camera_model import load_camera_file
-    from ..perception.detection import make_detector
-    from ..perception.fusion import CameraView, default_view, estimate_frame, tag_fraction
+    from ..core.errors import InputError
+    from ..robot.perception.camera_model import load_camera_file
+    from ..robot.perception.detection import make_detector
+    from ..robot.perception.fusion import CameraView, default_view, estimate_frame, tag_fraction
 
     camera = load_camera_file(args.camera)
     image = _read_image(args.image)

@@ -25,7 +25,7 @@ def cmd_report(args) -> int:
     from ..bench.report import make_report
     from ..bench.results import load_campaign
     from ..cli import check_writable
-    from ..errors import InputError
+    from ..core.errors import InputError
 
     meta, records = load_campaign(args.folder)
     if not records:

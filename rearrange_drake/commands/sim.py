@@ -1,7 +1,7 @@
 """``rearrange sim PROBLEM_OR_SCENARIO --plan plan.json``: execute a saved plan, open loop,
 with the arm in the simulated Drake station.
 
-Each plan push becomes a :class:`~rearrange_drake.systems.push_controller.PushCommand` for
+Each plan push becomes a :class:`~rearrange_drake.robot.systems.push_controller.PushCommand` for
 the PushController (move above, descend, push, lift, home). At the end the per-block errors
 against the goals and against the surrogate's predicted final state (the plan's
 ``final_state``) are printed and, with ``--out``, written as JSON (atomically).
@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import InputError
+from ..core.errors import InputError
 
 
 def register(subparsers) -> None:
@@ -50,8 +50,8 @@ def register(subparsers) -> None:
 # --------------------------------------------------------------------------- inputs
 def load_target(target: str):
     """(Scenario, Problem) for a scenario name/file or a problem name/file."""
-    from ..problem import load_problem
-    from ..scenario import LoadScenario, resolve_scenario_path
+    from ..core.problem import load_problem
+    from ..robot.scenario import LoadScenario, resolve_scenario_path
 
     path = Path(target)
     is_file = path.suffix in (".yaml", ".yml") or path.exists()
@@ -76,13 +76,13 @@ def load_target(target: str):
         except InputError:
             load_problem(target)  # raises a one-line InputError for unknown names
             scenario = _scenario_for_problem(target)
-    from ..scenario import scenario_problem
+    from ..robot.scenario import scenario_problem
 
     return scenario, scenario_problem(scenario)
 
 
 def _scenario_for_problem(problem: str):
-    from ..scenario import LoadScenario
+    from ..robot.scenario import LoadScenario
 
     return LoadScenario(data=json.dumps({"problem": problem}))
 
@@ -136,8 +136,8 @@ def block_errors(task, final_state, predicted_state, mpu: float) -> dict:
     """Per-block errors (problem units and SI) against goals and the surrogate's prediction."""
     import numpy as np
 
-    from ..goals import Goals
-    from ..systems.arm_sim import angle_error, block_periods
+    from ..core.goals import Goals
+    from ..robot.systems.arm_sim import angle_error, block_periods
 
     final = np.asarray(final_state, float)
     pred = np.asarray(predicted_state, float)
@@ -191,7 +191,7 @@ def _stats(v) -> dict:
 # --------------------------------------------------------------------------- command
 def cmd_sim(args) -> int:
     from ..cli import check_writable
-    from ..plan_io import read_plan, task_from_plan, write_bytes_atomic, write_json_atomic
+    from ..core.plan_io import read_plan, task_from_plan, write_bytes_atomic, write_json_atomic
 
     for opt, path in (("--out", args.out), ("--record", args.record)):
         if path is not None:
@@ -203,7 +203,7 @@ def cmd_sim(args) -> int:
     check_plan(plan, problem, str(args.plan))
     task = task_from_plan(plan, problem_file=str(problem.source))
 
-    from ..systems.arm_sim import ArmPushSim
+    from ..robot.systems.arm_sim import ArmPushSim
 
     meshcat = None
     if args.meshcat or args.record is not None:

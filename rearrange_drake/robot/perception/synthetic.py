@@ -14,7 +14,7 @@ from .plane_pose import tag_corners_in_block
 
 def face_texture(tag_id: int, pixels: int, tag_fraction: float = 0.8) -> np.ndarray:
     """(pixels, pixels) uint8 face image: the tag36h11 marker, ``tag_fraction`` of the side,
-    centred on a white face (the ``rearrange_drake.tags`` layout)."""
+    centred on a white face (the ``rearrange_drake.robot.tags`` layout)."""
     import cv2
 
     dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)

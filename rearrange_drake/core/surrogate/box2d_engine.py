@@ -1,7 +1,7 @@
 """The paper's planar simulator: Box2D (pybox2d) behind the :class:`PushEngine` interface.
 
 Huang, Jia and Mason roll their pushes out in Box2D. This engine does the same with the
-semantics of :class:`~rearrange_drake.surrogate.engine.QuasiStaticEngine`, so the two
+semantics of :class:`~rearrange_drake.core.surrogate.engine.QuasiStaticEngine`, so the two
 can be swapped in the planner and compared push by push:
 
 - blocks are dynamic boxes (density 1, restitution 0, no gravity); the pusher is a

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .data_paths import library_dir
 from .errors import ProblemError
 from .files import read_yaml
 from .geometry import box_corners, boxes_overlap, first_free_pose
@@ -352,23 +353,6 @@ def _pose_array(node: _Node, key: str, rows: int, angle_scale: float) -> np.ndar
 
 
 # --------------------------------------------------------------------------- loading
-def library_dir() -> Path:
-    """The folder of the shipped problem library (``problems/``): ``$REARRANGE_PROBLEMS``,
-    else beside the package (a checkout or editable install), else the installed copy in
-    ``<prefix>/share/rearrange_drake/problems``."""
-    env = os.environ.get("REARRANGE_PROBLEMS")
-    if env:
-        return Path(env)
-    import sysconfig
-
-    here = Path(__file__).resolve().parent
-    installed = Path(sysconfig.get_paths()["data"]) / "share" / "rearrange_drake" / "problems"
-    for candidate in (here.parent / "problems", here / "problems", installed):
-        if candidate.is_dir():
-            return candidate
-    return here.parent / "problems"
-
-
 def library_names() -> list[str]:
     """Names of the problems in the library, sorted."""
     d = library_dir()

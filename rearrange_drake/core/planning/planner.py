@@ -2,8 +2,8 @@
 
 Example::
 
-    from rearrange_drake.problem import load_problem
-    from rearrange_drake.planning import Planner
+    from rearrange_drake.core.problem import load_problem
+    from rearrange_drake.core.planning import Planner
 
     task = load_problem("sorting-24").make_task(0)   # seed 0
     planner = Planner(task, algorithm="ils")

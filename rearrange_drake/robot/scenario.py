@@ -30,7 +30,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
 from pydrake.visualization import VisualizationConfig
 
-from .errors import InputError
+from ..core.errors import InputError
 
 ESTIMATORS = ("ground_truth", "apriltag")
 
@@ -104,7 +104,7 @@ class TableConfig:
 class ArmConfig:
     """Arm base pose in the world, home posture and the simulated joint controller.
 
-    Defaults come from :mod:`rearrange_drake.arm_model`. ``kp_gains`` (7, 1/s^2, None: Drake's
+    Defaults come from :mod:`rearrange_drake.robot.arm_model`. ``kp_gains`` (7, 1/s^2, None: Drake's
     iiwa driver defaults) are the position gains of the simulated driver's inverse-dynamics
     controller; ``ext_joint_filter_tau_s`` the time constant of its external-torque filter.
     """
@@ -187,7 +187,7 @@ class Scenario:
 
 def scenarios_dir() -> Path:
     """The folder of the shipped scenario files (``models/scenarios``)."""
-    from .station import models_dir
+    from ..core.data_paths import models_dir
 
     return models_dir() / "scenarios"
 
@@ -360,7 +360,7 @@ def validate_scenario(scenario: Scenario) -> None:
 
 def scenario_problem(scenario: Scenario):
     """The scenario's Problem (``load_problem(scenario.problem)``)."""
-    from .problem import load_problem
+    from ..core.problem import load_problem
 
     return load_problem(scenario.problem)
 

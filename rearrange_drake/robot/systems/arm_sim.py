@@ -1,7 +1,7 @@
 """ArmPushSim: the simulated station with a PushController, one push at a time.
 
 Used by ``rearrange sim`` and ``benchmarks/surrogate_vs_drake.py``. The diagram is the
-station (:func:`rearrange_drake.station.MakeRearrangementStation`, simulation) with the
+station (:func:`rearrange_drake.robot.station.MakeRearrangementStation`, simulation) with the
 PushController commanding ``iiwa.position`` from ``iiwa.position_measured`` and
 ``contact_results`` (fence contact detection), zero feed-forward torque, and optionally a
 MeshcatVisualizer on the station's ``query_object`` (so a caller can record it).

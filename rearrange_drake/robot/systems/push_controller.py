@@ -107,7 +107,7 @@ class PushControllerParams:
     @staticmethod
     def from_scenario(scenario: Any, **overrides) -> "PushControllerParams":
         """Settings from a Scenario (``pusher``, ``arm.home_positions_rad``; fence size as in
-        :func:`rearrange_drake.arm_model.fence_dimensions`), then ``overrides``."""
+        :func:`rearrange_drake.robot.arm_model.fence_dimensions`), then ``overrides``."""
         p = scenario.pusher
         dims = am.fence_dimensions(scenario)
         kw = dict(speed_m_per_s=p.speed_m_per_s, transit_speed_m_per_s=p.transit_speed_m_per_s,
@@ -122,7 +122,7 @@ class PushControllerParams:
 
 def MakeArmControllerPlant(*, scenario: Any = None, **arm_kwargs) -> MultibodyPlant:
     """A finalized continuous MultibodyPlant holding only the arm (no SceneGraph), welded
-    at the same base pose as :func:`rearrange_drake.arm_model.AddArm` would in the station."""
+    at the same base pose as :func:`rearrange_drake.robot.arm_model.AddArm` would in the station."""
     plant = MultibodyPlant(0.0)
     am.AddArm(plant, scenario=scenario, **arm_kwargs)
     plant.Finalize()

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..errors import InputError
-from ..files import read_yaml
+from ...core.errors import InputError
+from ...core.files import read_yaml
 
 
 def rpy_to_matrix(rpy_rad) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Goal distance functions (paper section V): weighted Euclidean and linear assignment.
 
-A task's goals are goal groups (see :class:`rearrange_drake.problem.GoalGroup`):
+A task's goals are goal groups (see :class:`rearrange_drake.core.problem.GoalGroup`):
 
 - an *unlimited* group lets every block take its nearest goal slot. A group with a
   single slot is the paper's weighted Euclidean distance to one goal (eq. 2);

@@ -51,7 +51,7 @@ def _push_json(step: Any, include_state: bool) -> dict[str, Any]:
 
 def plan_to_json(result: Any, task: Task, *, include_states: bool = False,
                  problem_file: str | None = None) -> dict[str, Any]:
-    """A :class:`~rearrange_drake.planning.PlanResult` of ``task`` as JSON-ready data.
+    """A :class:`~rearrange_drake.core.planning.PlanResult` of ``task`` as JSON-ready data.
 
     ``include_states`` adds each push's predicted state after it; ``problem_file``
     overrides the recorded problem path (default: the file the problem came from).

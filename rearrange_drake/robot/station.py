@@ -10,14 +10,14 @@ and on hardware (see the contract, ``/work/notes/contract.md``):
 
 Simulation only: ``block_poses`` (3n: x_m, y_m, yaw_rad per block in id order, ground truth),
 ``estimated_poses`` (abstract ``EstimatedPoses`` from the estimator chosen by
-``scenario.estimator``, when :mod:`rearrange_drake.perception` provides ``AddPoseEstimator``),
+``scenario.estimator``, when :mod:`rearrange_drake.robot.perception` provides ``AddPoseEstimator``),
 ``contact_results``, ``query_object``, ``body_poses``, ``iiwa.state_estimated`` (14: q, v),
 and per camera ``<name>.rgb_image`` / ``<name>.depth_image_32f``.
 
 In simulation the plant (named ``plant``) holds the table (a rigid hydroelastic half space for
 contact, a visual slab that cameras do not render), one compliant
 hydroelastic block per problem block (model and body ``block_k``) and the arm (model ``iiwa``,
-:mod:`rearrange_drake.arm_model`) under Drake's simulated iiwa driver (inverse dynamics
+:mod:`rearrange_drake.robot.arm_model`) under Drake's simulated iiwa driver (inverse dynamics
 position control plus feed-forward torque, the iiwa's "position_and_torque" mode).
 On hardware there is no plant: the inputs go out as ``lcmt_iiwa_command`` on ``IIWA_COMMAND``
 and the outputs come from ``lcmt_iiwa_status`` on ``IIWA_STATUS`` (``scenario.lcm_buses``'s
@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from ..core.data_paths import models_dir
+from ..core.errors import InputError
 
 IIWA_COMMAND_CHANNEL = "IIWA_COMMAND"
 IIWA_STATUS_CHANNEL = "IIWA_STATUS"
@@ -40,38 +41,11 @@ IIWA_OUTPUTS = ("position_commanded", "position_measured", "velocity_estimated",
 IIWA_LCM_PERIOD_S = 0.005
 
 
-def models_dir() -> Path:
-    """The folder holding ``package.xml`` of the Drake package ``rearrange_drake`` (``models/``).
-
-    A source checkout (or editable install) has it beside the package directory; an installed
-    wheel puts it under the install's data directory, ``<prefix>/share/rearrange_drake/models``.
-    """
-    import site
-    import sysconfig
-
-    here = Path(__file__).resolve().parent
-    candidates = [here / "models", here.parent / "models"]
-    data_dirs = [sysconfig.get_paths()["data"]]
-    try:
-        data_dirs.append(sysconfig.get_paths(f"{os.name}_user")["data"])
-    except KeyError:  # pragma: no cover
-        pass
-    if site.USER_BASE:
-        data_dirs.append(site.USER_BASE)
-    candidates += [Path(d) / "share" / "rearrange_drake" / "models" for d in data_dirs]
-    for c in candidates:
-        xml = c / "package.xml"
-        if xml.is_file() and "<name>rearrange_drake</name>" in xml.read_text(encoding="utf-8"):
-            return c
-    raise FileNotFoundError(f"models/package.xml of package rearrange_drake not found "
-                            f"(looked in {', '.join(map(str, candidates))})")
-
-
 def AddRearrangementPackage(package_map) -> None:
     """Register package ``rearrange_drake`` (``models_dir()``) with a Drake PackageMap.
 
     (The station itself builds its models through the plant API, see
-    :mod:`rearrange_drake.block_models`; this is for parsing ``package://rearrange_drake/...``.)
+    :mod:`rearrange_drake.robot.block_models`; this is for parsing ``package://rearrange_drake/...``.)
     """
     if not package_map.Contains("rearrange_drake"):
         package_map.AddPackageXml(str(models_dir() / "package.xml"))
@@ -278,7 +252,7 @@ def MakeRearrangementStation(scenario, *, meshcat=None, hardware: bool = False, 
     - ``lcm``: a DrakeLcmInterface for the hardware station (default: a DrakeLcm on
       ``scenario.lcm_buses["default"]``).
     - ``block_cache_dir``: where block models are generated (default
-      :func:`rearrange_drake.block_models.default_cache_dir`).
+      :func:`rearrange_drake.robot.block_models.default_cache_dir`).
     - ``problem``: the scenario's Problem if already loaded.
     """
     if hardware:
@@ -381,4 +355,4 @@ def _make_hardware_station(scenario, *, lcm=None):
 
 
 __all__ = ["AddRearrangementPackage", "IIWA_COMMAND_CHANNEL", "IIWA_OUTPUTS", "IIWA_STATUS_CHANNEL",
-           "MakeRearrangementStation", "block_specs", "initial_block_poses_world", "models_dir"]
+           "MakeRearrangementStation", "block_specs", "initial_block_poses_world"]

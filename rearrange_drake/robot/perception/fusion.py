@@ -16,7 +16,7 @@ from .estimates import REJECTION_REASONS, EstimatedPoses, wrap_angle
 from .plane_pose import FACES, PlanarTagPose, planar_tag_poses
 
 TAG_FRACTION_DEFAULT = 0.8
-"""Marker side / block face side, used when ``rearrange_drake.tags`` is not importable."""
+"""Marker side / block face side, used when ``rearrange_drake.robot.tags`` is not importable."""
 
 
 def tag_fraction() -> float:

@@ -8,7 +8,7 @@ and one linear-assignment goal per letter, a colour per letter. Lengths are in m
 (section VI-A): one letter of identical 4 x 4 blocks, in paper units.
 
 Both return the problem as plain data (the YAML mapping); :func:`write_problem`
-validates such a mapping with :func:`~rearrange_drake.problem.parse_problem` and
+validates such a mapping with :func:`~rearrange_drake.core.problem.parse_problem` and
 writes it atomically.
 """
 
