@@ -23,7 +23,7 @@ from pathlib import Path
 import numba
 
 from rearrange_drake.core.planning import Planner
-from rearrange_drake.core.problem import load_problem
+from rearrange_drake.core.problem_file import load_problem
 
 HERE = Path(__file__).resolve().parent
 PROBLEMS = ["singulate-33", "separate-25", "character", "sorting-24", "sorting-100"]

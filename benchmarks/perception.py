@@ -1,4 +1,4 @@
-"""AprilTag pose estimation on rendered scenes of the sorting-32 scenario (issue 5, "Measured").
+"""AprilTag pose estimation on rendered scenes of the sorting-32 scenario: accuracy, detection rate and time.
 
 The station (``MakeRearrangementStation``, scenario ``sorting-32``, estimator ``apriltag``) is
 built once per camera setting; for each of ``--frames`` frames the 32 blocks are placed at
@@ -106,7 +106,7 @@ def run_setting(setting, args, rng):
     from rearrange_drake.robot.perception.detection import make_detector
     from rearrange_drake.robot.perception.fusion import CameraView, estimate_frame
     from rearrange_drake.robot.perception.plane_pose import tag_corners_in_block
-    from rearrange_drake.core.problem import load_problem
+    from rearrange_drake.core.problem_file import load_problem
 
     scenario, config, diagram = build(setting, args.cache)
     name = config.name

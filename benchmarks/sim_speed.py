@@ -52,7 +52,7 @@ def _problem_for(n: int) -> str:
     if n == 100:
         return "sorting-100"
     if n == 8:
-        from rearrange_drake.core.problem import resolve_problem_path
+        from rearrange_drake.core.problem_file import resolve_problem_path
 
         text = resolve_problem_path("sorting-32").read_text()
         text = text.replace("count: 8", "count: 2").replace("name: sorting-32", "name: sorting-8")

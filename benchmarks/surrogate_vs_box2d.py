@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 from scipy.stats import spearmanr  # noqa: E402
 
 from rearrange_drake.core.planning.actions import PushSampler  # noqa: E402
-from rearrange_drake.core.problem import load_problem  # noqa: E402
+from rearrange_drake.core.problem_file import load_problem  # noqa: E402
 from rearrange_drake.core.surrogate.box2d_engine import Box2DEngine  # noqa: E402
 from rearrange_drake.core.surrogate.engine import QuasiStaticEngine  # noqa: E402
 

@@ -42,7 +42,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rearrange_drake.core.plan_io import write_json_atomic  # noqa: E402
+from rearrange_drake.core.files import write_json_atomic  # noqa: E402
 
 MOVE_POS_MM, MOVE_ANG_RAD = 0.5, math.radians(1.0)
 ANGLE_WEIGHT_MM = 12.7
@@ -75,7 +75,7 @@ def cluster_problem_yaml(n: int, rng: np.random.Generator, surrogate=(0.3, 0.3))
 
 def simulate(args) -> dict:
     from rearrange_drake.core.planning.actions import PushSampler
-    from rearrange_drake.core.problem import load_problem
+    from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.robot.scenario import LoadScenario
     from rearrange_drake.robot.systems.arm_sim import ArmPushSim
     from rearrange_drake.robot.systems.push_controller import PushCommand
@@ -152,7 +152,7 @@ class Evaluator:
     """Surrogate predictions for recorded pushes under given friction coefficients."""
 
     def __init__(self, data: dict):
-        from rearrange_drake.core.problem import parse_problem
+        from rearrange_drake.core.problem_file import parse_problem
 
         self.records = [r for r in data["records"] if not r.get("skipped")]
         self.tasks = {}
@@ -167,7 +167,7 @@ class Evaluator:
         selected pushes; with ``extra`` also the signed along-push errors (Drake minus
         surrogate, mm) of moved blocks and the position errors of the targeted blocks."""
         from rearrange_drake.core.problem import SurrogateParams
-        from rearrange_drake.core.surrogate.engine import make_engine
+        from rearrange_drake.core.surrogate.registry import make_engine
 
         params = SurrogateParams(pusher_friction=float(pusher_friction), block_friction=float(block_friction))
         engines = {name: make_engine("quasistatic", task, params) for name, task in self.tasks.items()}

@@ -1,4 +1,4 @@
-"""Does a coarser plant time step change what pushes do? (issue 4: the 32-block speed target)
+"""Does a coarser plant time step (faster: see benchmarks/sim_speed.md) change what pushes do?
 
     python benchmarks/time_step_check.py [--pushes 6] [--out benchmarks/results/time_step_check.json]
 
@@ -60,11 +60,11 @@ def main() -> int:
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "time_step_check.json"))
     args = ap.parse_args()
     from rearrange_drake.core.planning.actions import PushSampler
-    from rearrange_drake.robot.scenario import LoadScenario, problem_to_world, scenario_task
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
 
-    scenario = LoadScenario(filename="sorting-32")
-    task = scenario_task(scenario)
-    mpu = problem_to_world(scenario, task.problem)
+    spec = ResolveStationSpec(LoadScenario(filename="sorting-32"))
+    task, mpu = spec.task, spec.meters_per_unit
     sampler = PushSampler(task.problem)
     rng = np.random.default_rng(args.seed)
     at = np.zeros(task.problem.num_blocks, dtype=bool)

@@ -3,7 +3,7 @@
 
 Writes ``character-A.yaml`` ... ``character-Z.yaml`` (paper section VI-A, problem 3)
 and ``word-icra.yaml`` (paper section VI-C, problem 2) into this folder from the
-block font in ``rearrange_drake/font.py``. Run from anywhere:
+block font in ``rearrange_drake/core/font.py``. Run from anywhere:
 
     python problems/generate.py            # write the files
     python problems/generate.py --check    # exit 1 if any file is missing or stale

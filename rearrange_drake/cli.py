@@ -12,9 +12,9 @@ import json
 import math
 import os
 import sys
-from pathlib import Path
 from typing import Any, Sequence, TextIO
 
+from .commands.options import check_writable, int_at_least, output_path, positive_number, positive_seconds
 from .core.errors import InputError
 
 PROG = "rearrange"
@@ -34,64 +34,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 # --------------------------------------------------------------------------- option types
-def positive_number(unit: str):
-    """An option type: a finite number > 0, in ``unit`` (named in the error)."""
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a number of {unit}, got {text!r}") from None
-        if not math.isfinite(v) or v <= 0:
-            raise argparse.ArgumentTypeError(f"must be > 0 ({unit}), got {text}")
-        return v
-
-    return parse
-
-
-_positive_float = positive_number("seconds")
-
-
-def int_list(what: str):
-    """An option type: non-negative integers as ``0-19``, ``3,5,8`` or a mix (``0-4,10``),
-    each at most once; ``what`` names them in the error."""
-    def parse(text: str) -> list[int]:
-        out: list[int] = []
-        try:
-            for part in (p.strip() for p in text.split(",")):
-                if not part:
-                    continue
-                lo, sep, hi = part.partition("-")
-                if sep:
-                    a, b = int(lo), int(hi)
-                    if b < a:
-                        raise ValueError
-                    out.extend(range(a, b + 1))
-                else:
-                    out.append(int(part))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be {what} like 0-19 or 1,4,7, got {text!r}") from None
-        if not out:
-            raise argparse.ArgumentTypeError(f"must list at least one of the {what}")
-        if len(set(out)) != len(out):
-            raise argparse.ArgumentTypeError(f"lists one of the {what} twice: {text!r}")
-        return out
-
-    return parse
-
-
-def _int_at_least(lo: int):
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
-        return v
-
-    return parse
-
-
 def _size(text: str) -> tuple[float, float]:
     parts = text.lower().replace("*", "x").split("x")
     try:
@@ -110,27 +52,11 @@ def _colors(text: str) -> list[str]:
     return names
 
 
-def _output_path(text: str) -> Path:
-    if not text:
-        raise argparse.ArgumentTypeError("must be a file path")
-    return Path(text)
-
-
-def check_writable(path: Path, option: str) -> None:
-    """Fail early (before planning) if ``path`` cannot be written."""
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise InputError(str(path), "", f"{option}: is a folder, not a file")
-    if not parent.is_dir():
-        raise InputError(str(path), "", f"{option}: folder {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(str(path), "", f"{option}: folder {str(parent)!r} is not writable")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise InputError(str(path), "", f"{option}: file is not writable")
-
-
 # --------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
+    from .core.planning import ALGORITHMS
+    from .core.surrogate.registry import ENGINES
+
     parser = _Parser(prog=PROG, description="Plan large-scale multi-object rearrangement by pushing "
                                             "(Huang, Jia, Mason, ICRA 2019).")
     subs = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -140,19 +66,19 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Plan pushes that rearrange the blocks of PROBLEM. Exit code 0 when "
                                     "solved, 1 when not solved within the limits, 2 for bad input.")
     p.add_argument("problem", metavar="PROBLEM", help="problem YAML file or library name (see `rearrange problems`)")
-    p.add_argument("--algorithm", choices=("ils", "egreedy"), default="ils",
+    p.add_argument("--algorithm", choices=tuple(ALGORITHMS), default="ils",
                    help="iterated local search (default) or the plain epsilon-greedy policy")
-    p.add_argument("--engine", choices=("quasistatic", "box2d"), default="quasistatic",
+    p.add_argument("--engine", choices=tuple(ENGINES), default="quasistatic",
                    help="push simulator used for planning (default: quasistatic surrogate)")
-    p.add_argument("--time-limit", type=_positive_float, metavar="S",
+    p.add_argument("--time-limit", type=positive_seconds, metavar="S",
                    help="planning time limit in seconds (default: the problem's planner.time_limit_s)")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, metavar="N",
+    p.add_argument("--seed", type=int_at_least(0), default=0, metavar="N",
                    help="seed of the random initial state and of the planner (default 0)")
-    p.add_argument("--max-iterations", type=_int_at_least(1), metavar="N",
+    p.add_argument("--max-iterations", type=int_at_least(1), metavar="N",
                    help="stop after N policy steps (with a generous time limit: deterministic for a seed)")
-    p.add_argument("--out", type=_output_path, metavar="PLAN.json", help="write the plan as JSON")
+    p.add_argument("--out", type=output_path, metavar="PLAN.json", help="write the plan as JSON")
     p.add_argument("--states", action="store_true", help="include the predicted state after each push in --out")
-    p.add_argument("--render", type=_output_path, metavar="OUT.png",
+    p.add_argument("--render", type=output_path, metavar="OUT.png",
                    help="draw the initial and final states (and the pusher path) as a PNG")
     p.add_argument("--quiet", "-q", action="store_true",
                    help="no progress or warm-up lines on stderr; only the summary line")
@@ -171,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Write a problem that arranges blocks into TEXT (real-world scale; the "
                                     "file is in mm).")
     p.add_argument("text", metavar="TEXT", help="the word(s), e.g. IcRa")
-    p.add_argument("--out", type=_output_path, required=True, metavar="FILE.yaml", help="problem file to write")
+    p.add_argument("--out", type=output_path, required=True, metavar="FILE.yaml", help="problem file to write")
     p.add_argument("--colors", type=_colors, metavar="C1,C2,...",
                    help="letter colours, cycled (names like red,blue or #rrggbb)")
     p.add_argument("--workspace", type=_size, default=(420.0, 310.0), metavar="WxH",
@@ -224,7 +150,7 @@ class Progress:
 # --------------------------------------------------------------------------- commands
 def cmd_plan(args: argparse.Namespace) -> int:
     from .core.planning import Planner
-    from .core.problem import load_problem
+    from .core.problem_file import load_problem
 
     for opt, path in (("--out", args.out), ("--render", args.render)):
         if path is not None:
@@ -250,7 +176,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         progress.close()
 
     if args.out is not None:
-        from .core.plan_io import plan_to_json, write_json_atomic
+        from .core.files import write_json_atomic
+        from .core.plan_io import plan_to_json
 
         write_json_atomic(plan_to_json(result, task, include_states=args.states), args.out)
         info(f"wrote {args.out}")
@@ -285,7 +212,7 @@ _MM_PER = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 
 
 def cmd_word(args: argparse.Namespace) -> int:
-    from .core.problem import parse_problem
+    from .core.problem_file import parse_problem
     from .core.words import make_word_problem, write_problem
 
     check_writable(args.out, "--out")

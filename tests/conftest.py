@@ -5,7 +5,7 @@ import pytest
 
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "none")
 
-from rearrange_drake.core.problem import parse_problem  # noqa: E402
+from rearrange_drake.core.problem_file import parse_problem  # noqa: E402
 
 
 def make_problem(blocks, goals, *, initial=None, workspace=(40, 40), oob=2, pusher=None, planner=None,

@@ -11,7 +11,7 @@ from pydrake.math import RollPitchYaw  # noqa: E402
 from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
 
 from rearrange_drake.robot import arm_model as am  # noqa: E402
-from rearrange_drake.core.problem import load_problem  # noqa: E402
+from rearrange_drake.core.problem_file import load_problem  # noqa: E402
 
 
 def _arm_plant(**kw):

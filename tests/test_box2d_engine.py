@@ -9,7 +9,7 @@ pytest.importorskip("Box2D")
 
 from conftest import make_problem  # noqa: E402
 from rearrange_drake.core.planning.actions import PushSampler  # noqa: E402
-from rearrange_drake.core.problem import load_problem  # noqa: E402
+from rearrange_drake.core.problem_file import load_problem  # noqa: E402
 from rearrange_drake.core.surrogate import QuasiStaticEngine, make_engine  # noqa: E402
 from rearrange_drake.core.surrogate.box2d_engine import Box2DEngine  # noqa: E402
 
@@ -186,7 +186,7 @@ def test_touching_blocks_are_at_rest():
 def test_box2d_overlap_jitter_of_untouched_blocks_does_not_invalidate_a_push():
     """Box2D separates slightly overlapping blocks at its first step; a block so nudged
     past the inner region by far less than 1% of a side must not void an unrelated push."""
-    from rearrange_drake.core.surrogate.engine import make_engine
+    from rearrange_drake.core.surrogate.registry import make_engine
 
     # two blocks overlapping by 0.01, the right one touching the inner boundary x = 18
     poses = [[12.01, 0, 0], [16.0, 0, 0], [-10, -10, 0]]

@@ -16,8 +16,9 @@ import pytest
 
 from rearrange_drake.cli import main
 from rearrange_drake.core.errors import InputError
-from rearrange_drake.core.plan_io import read_plan, task_from_plan, write_json_atomic
-from rearrange_drake.core.problem import library_names, load_problem
+from rearrange_drake.core.files import write_json_atomic
+from rearrange_drake.core.plan_io import read_plan, task_from_plan
+from rearrange_drake.core.problem_file import library_names, load_problem
 
 REPO = Path(__file__).resolve().parents[1]
 

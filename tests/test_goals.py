@@ -156,3 +156,14 @@ def test_incremental_tracker_matches_full_cost(rng):
         tracked = tracker_update(s, ga, moved, bval, u, v, assign, gcost)
         assert tracked == pytest.approx(total_cost(s, ga), rel=1e-10, abs=1e-10)
         assert not moved.any()
+
+
+def test_wrap_angle_is_one_formula_for_numpy_and_kernels():
+    from rearrange_drake.core.geometry import wrap_angle, wrap_angle_kernel
+
+    d = np.linspace(-20.0, 20.0, 4001)
+    for period in (2 * math.pi, math.pi / 2):
+        w = wrap_angle(d, period)
+        assert np.all(w >= -period / 2) and np.all(w < period / 2)
+        np.testing.assert_allclose(np.cos(2 * math.pi * (w - d) / period), 1.0, atol=1e-9)
+        assert [wrap_angle_kernel(float(x), period) for x in d[::97]] == [float(x) for x in w[::97]]

@@ -74,7 +74,10 @@ def test_hardware_station_uses_the_default_bus_and_rejects_a_missing_one():
     scenario = LoadScenario(data="lcm_buses: {default: {lcm_url: 'memq://'}}")
     station = MakeRearrangementStation(scenario, hardware=True)
     assert station.GetInputPort("iiwa.position").size() == 7
-    assert station._lcm.get_lcm_url() == "memq://"
+    from pydrake.systems.lcm import LcmInterfaceSystem
+
+    buses = [s for s in station.GetSystems() if isinstance(s, LcmInterfaceSystem)]
+    assert [bus.get_lcm_url() for bus in buses] == ["memq://"]
 
     from rearrange_drake.core.errors import InputError
 
@@ -82,3 +85,5 @@ def test_hardware_station_uses_the_default_bus_and_rejects_a_missing_one():
     bad.lcm_buses = {}
     with pytest.raises(InputError, match="lcm_buses"):
         MakeRearrangementStation(bad, hardware=True)
+    other = LoadScenario(data="lcm_buses: {robot: {lcm_url: 'memq://'}}\narm: {driver: {lcm_bus: robot}}")
+    assert MakeRearrangementStation(other, hardware=True).GetInputPort("iiwa.position").size() == 7

@@ -24,9 +24,13 @@ def _modules() -> dict[str, Path]:
 
 def _runtime_nodes(tree: ast.AST):
     """Every node of ``tree`` except those under ``if TYPE_CHECKING:`` (annotations only)."""
-    for node in ast.walk(tree):
+    todo = [tree]
+    while todo:
+        node = todo.pop()
         if isinstance(node, ast.If) and getattr(node.test, "id", getattr(node.test, "attr", "")) == "TYPE_CHECKING":
-            node.body = []
+            todo.extend(node.orelse)  # the body never runs; an else branch would
+            continue
+        todo.extend(ast.iter_child_nodes(node))
         yield node
 
 

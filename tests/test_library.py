@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import string
 
 import numpy as np
@@ -14,7 +15,8 @@ from rearrange_drake.core.errors import ProblemError
 from rearrange_drake.core.geometry import box_corners
 from rearrange_drake.core.library import format_library_table, library_table
 from rearrange_drake.core.data_paths import library_dir
-from rearrange_drake.core.problem import _COLORS, library_names, load_problem, parse_problem
+from rearrange_drake.core.colors import NAMED_COLORS
+from rearrange_drake.core.problem_file import library_names, load_problem, parse_problem
 from rearrange_drake.core.words import make_character_problem, make_word_problem, write_problem
 
 LETTERS = [f"character-{c}" for c in string.ascii_uppercase]
@@ -65,8 +67,8 @@ def test_word_icra_colours(problems):
     for b in p.blocks:
         per_class.setdefault((b.cls, b.color), 0)
         per_class[(b.cls, b.color)] += 1
-    assert per_class == {("L0-I", _COLORS["blue"]): 9, ("L1-c", _COLORS["yellow"]): 6,
-                         ("L2-R", _COLORS["red"]): 10, ("L3-a", _COLORS["green"]): 7}
+    assert per_class == {("L0-I", NAMED_COLORS["blue"]): 9, ("L1-c", NAMED_COLORS["yellow"]): 6,
+                         ("L2-R", NAMED_COLORS["red"]): 10, ("L3-a", NAMED_COLORS["green"]): 7}
     for spec in p.goal_specs:
         assert spec.kind == "assignment" and spec.selector == "class"
         assert spec.weights == (1.0, 1.0, 31.75) and spec.tolerance == 3.0
@@ -185,7 +187,7 @@ def test_make_word_problem_layout():
 
 def test_make_word_problem_colours_cycle():
     data = make_word_problem("HIHI", colors=["red", "#123456"])
-    assert [c["color"] for c in data["blocks"]["classes"]] == [_COLORS["red"], "#123456"] * 2
+    assert [c["color"] for c in data["blocks"]["classes"]] == [NAMED_COLORS["red"], "#123456"] * 2
 
 
 def test_make_word_problem_rejects_unknown_character():
@@ -225,6 +227,9 @@ def test_write_problem_atomic_and_validated(tmp_path):
     assert path.read_text().startswith("# a test word\n")
     assert load_problem(str(path)).num_blocks == 11 + 7
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ha.yaml"]  # no temporary file left
+    mask = os.umask(0)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask  # the shared atomic writer: not mkstemp's 0600
     bad = dict(data, workspace={"size": [420, 310]})
     with pytest.raises(ProblemError, match=r"bad\.yaml: workspace\.out_of_bounds: missing required key"):
         write_problem(bad, tmp_path / "bad.yaml")

@@ -11,8 +11,9 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
+from rearrange_drake.core.colors import hex_to_rgb
 from rearrange_drake.robot.block_models import (RATTLE_ASYMMETRY_M, TEXTURE_PIXELS, AddBlock, BlockSpec,
-                                          default_cache_dir, hex_to_rgb, write_block_model)
+                                          default_cache_dir, write_block_model)
 from rearrange_drake.core.data_paths import models_dir
 from rearrange_drake.robot.tags import TAG_FRACTION, bottom_tag_image, tag_corners_block_frame, tag_image
 

@@ -13,17 +13,19 @@ from rearrange_drake.robot.perception.cameras import overhead_camera, under_tabl
 
 
 def _station(tmp_path, *, estimator, cameras, yaw_deg=(10.0, -35.0, 62.0, 171.0)):
-    from rearrange_drake.robot.scenario import LoadScenario, scenario_task
+    from rearrange_drake.robot.scenario import LoadScenario
     from rearrange_drake.robot.station import MakeRearrangementStation
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
 
     scenario = LoadScenario(filename="smoke")
     scenario.estimator = estimator
     scenario.cameras = cameras
-    task = scenario_task(scenario)
+    task = ResolveStationSpec(scenario).task
     state = np.array(task.initial_state, dtype=float)
     state[:, 2] = np.radians(yaw_deg[: len(state)])  # off-grid yaws (problem angles are radians)
     task = dataclasses.replace(task, initial_state=state)
-    diagram = MakeRearrangementStation(scenario, task=task, block_cache_dir=tmp_path / "blocks")
+    diagram = MakeRearrangementStation(scenario, spec=ResolveStationSpec(scenario, task=task),
+                                       block_cache_dir=tmp_path / "blocks")
     return diagram
 
 

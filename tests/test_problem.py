@@ -10,7 +10,7 @@ import yaml
 
 from rearrange_drake.core.errors import ProblemError
 from rearrange_drake.core.geometry import box_corners, boxes_overlap
-from rearrange_drake.core.problem import load_problem, parse_problem
+from rearrange_drake.core.problem_file import load_problem, parse_problem
 
 
 def small_problem() -> dict:
@@ -321,3 +321,30 @@ def test_sorting_32_starts_packed():
     ordered = [p.blocks[i].cls for i in np.lexsort((state[:, 0], -state[:, 1]))]
     assert len(set(ordered[:6])) > 1
 
+
+
+# --------------------------------------------------------------------------- planner parameters
+@pytest.mark.parametrize("key,value,fragment", [
+    ("greedy_distance", -1, "must be a number > 0, got -1"),
+    ("local_search_steps", 2.5, "must be an integer >= 1, got 2.5"),
+    ("greedy_probability", 1.5, "must be a number in [0, 1], got 1.5"),
+    ("velocity_set", "diagonal", "must be one of nesw, oct, com"),
+    ("block_region", "band", "must be one of inner, workspace"),
+])
+def test_planner_values_are_checked_by_the_rule_bench_set_uses(tmp_path, key, value, fragment):
+    from rearrange_drake.bench.trial import check_override
+
+    d = small_problem()
+    d["planner"] = {key: value}
+    expect(tmp_path, d, f"planner.{key}", fragment)
+    with pytest.raises(ValueError, match=fragment.replace("[", r"\[").replace("]", r"\]")):
+        check_override(key, value)
+
+
+def test_planner_numbers_are_floats_and_null_clearance_is_the_default(tmp_path):
+    d = small_problem()
+    d["planner"] = {"greedy_distance": 30, "local_search_steps": 7, "prepush_clearance": None}
+    p = load_problem(str(write(tmp_path, d, "planner.yaml")))
+    assert p.planner.greedy_distance == 30.0 and isinstance(p.planner.greedy_distance, float)
+    assert p.planner.local_search_steps == 7 and isinstance(p.planner.local_search_steps, int)
+    assert p.planner.prepush_clearance is None

@@ -1,5 +1,7 @@
 """PushController on a small hydroelastic plant: a push moves a block by the commanded
 distance; faults (unreachable, off-table, fence landing on a block) are handled and reported.
+Also the controller's ports, its settings from a StationSpec, and the push motion
+(:mod:`rearrange_drake.robot.systems.push_motion`) on its own.
 
 The plant here is built in the test (table half space, a few compliant blocks, the arm with
 joint PD actuators and gravity off, as the iiwa compensates gravity itself), so these tests
@@ -20,7 +22,8 @@ from pydrake.systems.primitives import Demultiplexer, StateInterpolatorWithDiscr
 
 from rearrange_drake.robot import arm_model as am
 from rearrange_drake.robot.systems.push_controller import (MakeArmControllerPlant, PushCommand, PushController,
-                                                     PushControllerParams)
+                                                           PushControllerParams)
+from rearrange_drake.robot.systems.push_motion import PushMotionPlanner
 
 SIDE = 0.0254
 TABLE = (-0.5, 0.5, -0.4, 0.4)
@@ -56,16 +59,16 @@ def build(blocks_xy, *, contact=True, params=None):
                                       params or PushControllerParams(table_xy_bounds_m=TABLE),
                                       fence_geometry_ids=fence_ids))
     interp = b.AddSystem(StateInterpolatorWithDiscreteDerivative(7, 2e-3, suppress_initial_transient=True))
-    b.Connect(ctrl.GetOutputPort("iiwa.position"), interp.get_input_port())
+    b.Connect(ctrl.GetOutputPort("position"), interp.get_input_port())
     b.Connect(interp.get_output_port(), plant.get_desired_state_input_port(arm))
     demux = b.AddSystem(Demultiplexer([7, 7]))
     b.Connect(plant.get_state_output_port(arm), demux.get_input_port())
-    b.Connect(demux.get_output_port(0), ctrl.GetInputPort("iiwa.position_measured"))
+    b.Connect(demux.get_output_port(0), ctrl.GetInputPort("position_measured"))
     if contact:
         b.Connect(plant.get_contact_results_output_port(), ctrl.GetInputPort("contact_results"))
     b.ExportInput(ctrl.GetInputPort("push_command"), "push_command")
-    b.ExportOutput(ctrl.GetOutputPort("status"), "status")
-    b.ExportOutput(ctrl.GetOutputPort("iiwa.position"), "iiwa.position")
+    b.ExportOutput(ctrl.GetOutputPort("push_status"), "push_status")
+    b.ExportOutput(ctrl.GetOutputPort("position"), "position")
     diagram = b.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
@@ -90,7 +93,7 @@ def execute(diagram, sim, cmd, t_max=12.0):
     t0 = ctx.get_time()
     while ctx.get_time() - t0 < t_max:
         sim.AdvanceTo(ctx.get_time() + 0.05)
-        st = diagram.GetOutputPort("status").Eval(ctx)
+        st = diagram.GetOutputPort("push_status").Eval(ctx)
         if st.last_push_id == cmd.id and st.mode in ("done", "aborted"):
             return st
     raise AssertionError(f"push {cmd.id} did not finish within {t_max} s: {st}")
@@ -101,11 +104,11 @@ def test_push_moves_block_by_commanded_distance_after_an_unreachable_one():
     the commanded distance (minus the 10 mm gap) and leaves block 1 where it was."""
     diagram, sim, plant, bodies = build([(0.0, 0.05), (0.12, 0.1)])
     p0 = poses(plant, sim, bodies)
-    q0 = diagram.GetOutputPort("iiwa.position").Eval(sim.get_context()).copy()
+    q0 = diagram.GetOutputPort("position").Eval(sim.get_context()).copy()
     st = execute(diagram, sim, PushCommand(id=7, start_xy_m=(0.0, 0.39), direction=(0.0, 1.0), distance_m=0.0))
     assert (st.mode, st.fault, st.pushes_aborted, st.pushes_done) == ("aborted", "unreachable", 1, 0)
     assert "IK" in st.detail
-    assert np.allclose(diagram.GetOutputPort("iiwa.position").Eval(sim.get_context()), q0)
+    assert np.allclose(diagram.GetOutputPort("position").Eval(sim.get_context()), q0)
     gap, travel = 0.010, 0.050
     start_y = 0.05 - SIDE / 2 - am.DEFAULT_FENCE_THICKNESS_M / 2 - gap
     st = execute(diagram, sim, PushCommand(id=8, start_xy_m=(0.0, start_y), direction=(0.0, 1.0),
@@ -121,12 +124,12 @@ def test_push_moves_block_by_commanded_distance_after_an_unreachable_one():
 
 def test_off_table_push_is_rejected_without_motion():
     diagram, sim, plant, bodies = build([(0.0, 0.05)])
-    q0 = diagram.GetOutputPort("iiwa.position").Eval(sim.get_context()).copy()
+    q0 = diagram.GetOutputPort("position").Eval(sim.get_context()).copy()
     st = execute(diagram, sim, PushCommand(id=1, start_xy_m=(0.45, 0.0), direction=(1.0, 0.0), distance_m=0.1))
     assert (st.mode, st.fault) == ("aborted", "off_table")
     assert "table" in st.detail
     sim.AdvanceTo(sim.get_context().get_time() + 0.1)
-    assert np.allclose(diagram.GetOutputPort("iiwa.position").Eval(sim.get_context()), q0)
+    assert np.allclose(diagram.GetOutputPort("position").Eval(sim.get_context()), q0)
 
 
 def test_fence_on_block_backs_off_and_retries():
@@ -156,5 +159,72 @@ def test_fence_on_block_gives_up_after_three_retries(contact):
     p1 = poses(plant, sim, bodies)
     assert np.linalg.norm(p1[0, :2]) < 0.003 and abs(p1[0, 3] - SIDE / 2) < 1e-3
     # back at home, the arm takes the next push
-    q = diagram.GetOutputPort("iiwa.position").Eval(sim.get_context())
+    q = diagram.GetOutputPort("position").Eval(sim.get_context())
     assert np.allclose(q, am.DEFAULT_HOME_POSITIONS_RAD, atol=1e-6)
+
+
+def test_ports_and_no_direct_feedthrough():
+    """Plain port names; the commanded position depends on the state and time only."""
+    ctrl = PushController(MakeArmControllerPlant())
+    inputs = [ctrl.get_input_port(i).get_name() for i in range(ctrl.num_input_ports())]
+    outputs = [ctrl.get_output_port(i).get_name() for i in range(ctrl.num_output_ports())]
+    assert inputs == ["push_command", "position_measured", "contact_results"]
+    assert outputs == ["position", "push_status"]
+    assert not ctrl.HasAnyDirectFeedthrough()
+
+
+def test_push_motion_follows_the_line_and_returns_home():
+    """The planned push: phases in order and contiguous; the fence tip on the push line
+    (within 1 mm) at the push height during the push; home at the end, held after it."""
+    params = PushControllerParams()
+    planner = PushMotionPlanner(MakeArmControllerPlant(), params)
+    home = np.asarray(params.home_positions_rad)
+    traj = planner.plan_push(1.0, home, (0.02, 0.0), (0.0, 1.0), 0.05)
+    assert [n for n, *_ in traj.phases] == ["approach", "descend", "dwell", "push", "settle", "lift", "home"]
+    assert traj.start_time_s == 1.0 and traj.phases[-1][2] == traj.end_time_s
+    assert all(a[2] == b[1] for a, b in zip(traj.phases, traj.phases[1:]))
+    t0, t1 = traj.phase_interval("push")
+    face_x = 0.02  # pushing along +y: the tip (on the pushing face) stays at the start's x
+    for t in np.linspace(t0, t1, 50):
+        p = planner.tip_pose(traj.value(t)).translation()
+        assert abs(p[0] - face_x) < 1e-3 and abs(p[2] - params.push_height_m) < 1e-3
+    # pusher centre 0.05 m on; the tip frame is on whichever fence face the planner took
+    y_end = planner.tip_pose(traj.value(t1)).translation()[1]
+    assert abs(y_end - 0.05) == pytest.approx(params.fence_thickness_m / 2, abs=1e-3)
+    assert np.allclose(traj.end_positions_rad, home, atol=1e-9)
+    assert np.array_equal(traj.value(traj.end_time_s + 5.0), traj.value(traj.end_time_s))
+    assert np.array_equal(traj.value(0.0), home) and traj.phase(0.0) == "" and traj.phase(1e3) == "end"
+
+
+def test_back_off_retry_keeps_the_end_point():
+    params = PushControllerParams(return_home=False)
+    planner = PushMotionPlanner(MakeArmControllerPlant(), params)
+    first = planner.plan_push(0.0, np.asarray(params.home_positions_rad), (0.0, 0.0), (0.0, 1.0), 0.03)
+    t = float(np.mean(first.phase_interval("descend")))
+    start, distance, traj = planner.plan_back_off_retry(t, first.value(t), (0.0, 0.0), (0.0, 1.0), 0.03)
+    assert np.allclose(start, (0.0, -params.back_off_m)) and distance == pytest.approx(0.03 + params.back_off_m)
+    assert [n for n, *_ in traj.phases] == ["lift", "approach", "descend", "dwell", "push", "settle", "lift"]
+    assert traj.start_time_s == t and np.allclose(traj.value(t), first.value(t))
+    end_first = planner.tip_pose(first.end_positions_rad).translation()
+    assert np.allclose(planner.tip_pose(traj.end_positions_rad).translation(), end_first, atol=1e-3)
+
+
+def test_params_and_controller_plant_from_spec():
+    """Fence, home posture and table bounds from the StationSpec; speeds and heights from
+    the scenario's pusher; the controller plant's arm at the spec's base pose."""
+    from rearrange_drake.robot.scenario import LoadScenario, resolve_scenario_path
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
+
+    spec = ResolveStationSpec(LoadScenario(filename=resolve_scenario_path("smoke")))
+    p = PushControllerParams.from_spec(spec, return_home=False)
+    pusher = spec.scenario.pusher
+    assert (p.fence_width_m, p.fence_thickness_m) == (spec.fence_width_m, spec.fence_thickness_m)
+    assert p.home_positions_rad == spec.home_positions_rad and p.table_xy_bounds_m == spec.table_xy_bounds_m
+    assert (p.speed_m_per_s, p.transit_speed_m_per_s, p.push_height_m, p.safe_height_m) == \
+        (pusher.speed_m_per_s, pusher.transit_speed_m_per_s, pusher.push_height_m, pusher.safe_height_m)
+    assert p.return_home is False
+    plant = MakeArmControllerPlant(spec)
+    X = plant.GetFrameByName(am.BASE_LINK).CalcPoseInWorld(plant.CreateDefaultContext())
+    assert np.allclose(X.translation(), spec.arm_base_xyz_m)
+    assert RollPitchYaw(X.rotation()).yaw_angle() == pytest.approx(spec.arm_base_yaw_rad)
+    assert np.allclose(plant.GetDefaultPositions(), spec.home_positions_rad)

@@ -10,8 +10,9 @@ import pytest
 
 from pydrake.systems.analysis import Simulator
 
-from rearrange_drake.robot.scenario import LoadScenario, scenario_task
+from rearrange_drake.robot.scenario import LoadScenario
 from rearrange_drake.robot.station import IIWA_OUTPUTS, MakeRearrangementStation
+from rearrange_drake.robot.station_spec import ResolveStationSpec
 
 
 @pytest.fixture(scope="module")
@@ -53,8 +54,11 @@ def test_ports_names_and_sizes(smoke, cache_dir):
     assert all(plant.HasBodyNamed(f"block_{k}") for k in range(4))
     assert plant.time_step() == 0.002
 
+    systems = {s.get_name() for s in station.GetSystems()}
+    assert not any("LcmPublisher" in name or "image_to_lcm" in name for name in systems)  # images on demand only
+
     context = station.CreateDefaultContext()
-    task = scenario_task(smoke)
+    task = ResolveStationSpec(smoke).task
     expected = task.initial_state * np.array([0.001, 0.001, 1.0])
     np.testing.assert_allclose(station.GetOutputPort("block_poses").Eval(context).reshape(-1, 3), expected,
                                atol=1e-12)
@@ -109,19 +113,44 @@ def test_under_table_camera_sees_bottom_tags_and_estimator_reports_poses(smoke, 
     np.testing.assert_allclose(estimate.poses, truth, atol=1e-9)
 
 
-def test_task_argument_places_the_blocks(smoke, cache_dir):
-    task = scenario_task(smoke)
+def test_spec_argument_places_the_blocks(smoke, cache_dir):
+    task = ResolveStationSpec(smoke).task
     state = task.initial_state.copy()
     state[0] = [-100.0, -20.0, 0.3]
     moved = task.problem.make_task(0, initial_state=state)
-    station = MakeRearrangementStation(smoke, task=moved, block_cache_dir=cache_dir)
+    station = MakeRearrangementStation(smoke, spec=ResolveStationSpec(smoke, task=moved), block_cache_dir=cache_dir)
     context = station.CreateDefaultContext()
     np.testing.assert_allclose(station.GetOutputPort("block_poses").Eval(context)[:3], [-0.1, -0.02, 0.3])
     import dataclasses
 
     broken = dataclasses.replace(moved, initial_state=state[:3])
     with pytest.raises(ValueError, match="blocks"):
-        MakeRearrangementStation(smoke, task=broken, block_cache_dir=cache_dir)
+        ResolveStationSpec(smoke, task=broken)
+    with pytest.raises(ValueError, match="different Scenario"):
+        MakeRearrangementStation(LoadScenario(filename="smoke"), spec=ResolveStationSpec(smoke))
+
+
+def test_station_owns_its_controller_plant_and_applies_the_driver_config(cache_dir):
+    import gc
+
+    scenario = LoadScenario(filename="smoke")
+    scenario.arm.driver.desired_kp_gains = np.full(7, 50.0)
+    scenario.cameras = {}
+    station = MakeRearrangementStation(scenario, block_cache_dir=cache_dir)
+    gc.collect()  # nothing but the diagram refers to the driver's controller plant
+    simulator, context, q0 = _start(station)
+    target = q0 + np.array([0.15, -0.1, 0.0, 0.1, 0.0, -0.1, 0.2])
+    station.GetInputPort("iiwa.position").FixValue(context, target)
+    simulator.AdvanceTo(0.1)
+    soft = station.GetOutputPort("iiwa.position_measured").Eval(context).copy()
+    stiff = LoadScenario(filename="smoke")
+    stiff.cameras = {}
+    stiff_station = MakeRearrangementStation(stiff, block_cache_dir=cache_dir)
+    stiff_sim, stiff_context, _ = _start(stiff_station)
+    stiff_station.GetInputPort("iiwa.position").FixValue(stiff_context, target)
+    stiff_sim.AdvanceTo(0.1)
+    stiff = stiff_station.GetOutputPort("iiwa.position_measured").Eval(stiff_context)
+    assert np.abs(soft - q0).max() < np.abs(stiff - q0).max()  # lower gains: slower towards the target
 
 
 _MESHCAT_SCRIPT = r"""

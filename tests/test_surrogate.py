@@ -8,7 +8,7 @@ import pytest
 from conftest import make_problem
 from rearrange_drake.core.geometry import boxes_overlap, max_overlap
 from rearrange_drake.core.planning.actions import PushSampler
-from rearrange_drake.core.problem import load_problem
+from rearrange_drake.core.problem_file import load_problem
 from rearrange_drake.core.surrogate import QuasiStaticEngine
 
 OVERLAP_TOL = 0.02  # length units (4-unit blocks): 0.5% of a side
@@ -173,7 +173,7 @@ def test_sampled_prepush_poses_are_collision_free_and_hit_their_block(packed):
 
 @pytest.mark.parametrize("engine_name", ["quasistatic", "box2d"])
 def test_block_region_inner_keeps_blocks_out_of_the_band_but_not_the_pusher(engine_name):
-    from rearrange_drake.core.surrogate.engine import make_engine
+    from rearrange_drake.core.surrogate.registry import make_engine
 
     # 40 x 40 workspace, band 2: the inner region ends at x = 18. A block at x = 14 (right face 16)
     p = make_problem([{"name": "a", "count": 1}], single_goal(), initial={"poses": [[14, 0, 0]]})
@@ -207,7 +207,7 @@ def test_planner_params_block_region_reaches_the_engine():
 
 @pytest.mark.parametrize("engine_name", ["quasistatic", "box2d"])
 def test_a_block_already_past_its_region_can_be_pushed_back_but_not_further_out(engine_name):
-    from rearrange_drake.core.surrogate.engine import make_engine
+    from rearrange_drake.core.surrogate.registry import make_engine
 
     # inner region ends at x = 18; this block reaches 18.5 (e.g. left there by settling)
     p = make_problem([{"name": "a", "count": 1}], single_goal(), initial={"poses": [[16.5, 0, 0]]})
@@ -218,3 +218,24 @@ def test_a_block_already_past_its_region_can_be_pushed_back_but_not_further_out(
     assert back.valid and back.state[0, 0] < 16.5 - 1.0
     further = eng.push(s, (13.5, 0), (1, 0), 3, greedy=False)
     assert further.status == 2 and not further.valid
+
+
+def test_push_status_codes_are_shared_by_both_engines():
+    from rearrange_drake.core.surrogate import kernels
+    from rearrange_drake.core.surrogate.base import STATUS_NAMES, PushStatus
+
+    assert [kernels.STATUS_OK, kernels.STATUS_START_IN_COLLISION, kernels.STATUS_BLOCK_OUT_OF_BOUNDS,
+            kernels.STATUS_PUSHER_AT_BOUNDARY] == [int(s) for s in PushStatus]
+    assert STATUS_NAMES == {0: "ok", 1: "start_in_collision", 2: "block_out_of_bounds", 3: "pusher_at_boundary"}
+
+
+def test_engine_registry_names_the_command_line_choices():
+    from rearrange_drake.cli import build_parser
+    from rearrange_drake.core.surrogate.registry import ENGINES, make_engine
+
+    assert list(ENGINES) == ["quasistatic", "box2d"]
+    with pytest.raises(ValueError, match="choose from quasistatic, box2d"):
+        make_engine("mujoco", None)
+    plan = build_parser()._subparsers._group_actions[0].choices["plan"]
+    engine = next(a for a in plan._actions if a.dest == "engine")
+    assert tuple(engine.choices) == tuple(ENGINES)

@@ -1,6 +1,6 @@
 # Smoke-test scenario: 4 one-inch blocks apart on the table (models/problems/smoke-4.yaml),
 # the default arm, the default plant (2 ms, lagged), the shipped camera under the table.
-# Load with rearrange_drake.scenario.LoadScenario(filename="smoke").
+# Load with rearrange_drake.robot.scenario.LoadScenario(filename="smoke").
 problem: ../problems/smoke-4.yaml
 seed: 0
 block:
@@ -31,3 +31,8 @@ cameras:
     rgb: true
     depth: false
 estimator: ground_truth
+simulator_config:
+  # Drake's SimulatorConfig, for ApplySimulatorConfig: 0 = as fast as possible
+  # (`rearrange sim --realtime-rate` overrides it).
+  target_realtime_rate: 0.0
+  publish_every_time_step: false

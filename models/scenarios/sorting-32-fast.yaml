@@ -41,3 +41,8 @@ cameras:
     rgb: true
     depth: false
 estimator: ground_truth
+simulator_config:
+  # Drake's SimulatorConfig, for ApplySimulatorConfig: 0 = as fast as possible
+  # (`rearrange sim --realtime-rate` overrides it).
+  target_realtime_rate: 0.0
+  publish_every_time_step: false

@@ -1,10 +1,10 @@
 # Sorting-32 (paper VI-C): 32 one-inch blocks in one packed mixed cluster, real scale (mm).
 # The problem file (problems/sorting-32.yaml) is in mm, so meters_per_unit is the problem's 0.001:
-# 25.4 mm blocks, a 420 x 310 mm workspace, the 19.05 mm fence. Block physics as measured in
-# design.md section 4 (30 g, 5 MPa, dissipation 5 s/m); friction from the problem's surrogate
-# parameters unless given here. One 640 x 480 camera under the table, 0.481 m below the top,
+# 25.4 mm blocks, a 420 x 310 mm workspace, the 19.05 mm fence. Block physics: 30 g, 5 MPa,
+# dissipation 5 s/m and friction 0.3, the plant the surrogate was compared against
+# (benchmarks/surrogate_vs_drake.md). One 640 x 480 camera under the table, 0.481 m below the top,
 # looking up (camera x = world +x, camera y (image down) = world +y), reads the bottom tags
-# (the perception helper's default: rearrange_drake.perception.cameras.under_table_camera).
+# (the perception helper's default: rearrange_drake.robot.perception.cameras.under_table_camera).
 problem: sorting-32
 seed: 0
 block:
@@ -41,3 +41,8 @@ cameras:
     rgb: true
     depth: false
 estimator: ground_truth
+simulator_config:
+  # Drake's SimulatorConfig, for ApplySimulatorConfig: 0 = as fast as possible
+  # (`rearrange sim --realtime-rate` overrides it).
+  target_realtime_rate: 0.0
+  publish_every_time_step: false

@@ -4,6 +4,7 @@ plots like its Figures 2 and 3 (problems solved and objects at goal over time)."
 
 from __future__ import annotations
 
+import io
 import math
 import os
 from collections import defaultdict
@@ -12,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.files import write_bytes_atomic
 from .spec import PAPER_PROBLEMS
 from .stats import censored_quantile, wilson_interval
 
@@ -187,10 +189,10 @@ def plot_curves(problems: list[str], groups, path: Path) -> None:
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     fig.tight_layout()
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
+    write_bytes_atomic(buf.getvalue(), path)
 
 
 def make_report(meta: dict[str, Any], records: list[dict[str, Any]], *, out_path: Path,

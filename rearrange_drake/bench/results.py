@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from ..core.errors import InputError
-from ..core.plan_io import write_json_atomic
+from ..core.files import write_json_atomic
 
 CAMPAIGN_FILE = "campaign.json"
 TRIALS_FILE = "trials.jsonl"

@@ -13,7 +13,7 @@ from typing import Any
 
 from ..core.errors import InputError
 from ..core.planning.planner import ALGORITHMS
-from ..core.problem import library_names, resolve_problem_path
+from ..core.problem_file import library_names, resolve_problem_path
 
 PAPER_PROBLEMS = ("singulate-33", "separate-25", "character", "sorting-24", "sorting-100")
 LETTERS = string.ascii_uppercase

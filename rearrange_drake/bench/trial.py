@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import platform
 import resource
@@ -11,7 +10,8 @@ from dataclasses import replace
 from typing import Any
 
 from ..core.planning.planner import Planner
-from ..core.problem import BLOCK_REGIONS, VELOCITY_SETS, PlannerParams, load_problem
+from ..core.problem import PlannerParams, check_planner_value
+from ..core.problem_file import load_problem
 from .spec import TrialSpec
 
 RECORD_VERSION = 1
@@ -21,28 +21,14 @@ OVERRIDABLE = ("velocity_set", "greedy_distance", "random_distance", "greedy_pro
 
 
 def check_override(key: str, value: Any) -> None:
-    """Raise ValueError unless ``value`` is valid for planner parameter ``key``."""
+    """Raise ValueError unless ``key`` is in :data:`OVERRIDABLE` and ``value`` is valid for it
+    (the problem files' rule, :func:`~rearrange_drake.core.problem.check_planner_value`)."""
     if key not in OVERRIDABLE:
         raise ValueError(f"unknown planner setting {key!r} (one of {', '.join(OVERRIDABLE)})")
-    choices = {"velocity_set": VELOCITY_SETS, "block_region": BLOCK_REGIONS}.get(key)
-    if choices is not None:
-        if value not in choices:
-            raise ValueError(f"{key} must be one of {', '.join(choices)}, got {value!r}")
-        return
-    if key == "prepush_clearance" and value is None:
-        return
-    number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if key == "local_search_steps":
-        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-            raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
-    elif key == "greedy_probability":
-        if not (number and 0.0 <= value <= 1.0):
-            raise ValueError(f"{key} must be a number in [0, 1], got {value!r}")
-    elif key == "prepush_clearance":
-        if not (number and value >= 0.0):
-            raise ValueError(f"{key} must be a number >= 0 or null, got {value!r}")
-    elif not (number and value > 0.0):
-        raise ValueError(f"{key} must be a number > 0, got {value!r}")
+    try:
+        check_planner_value(key, value)
+    except ValueError as exc:
+        raise ValueError(f"{key} {exc}") from None
 
 
 def planner_params(base: PlannerParams, overrides: dict[str, Any]) -> PlannerParams:

@@ -45,7 +45,9 @@ def _setting(text: str) -> tuple[str, Any]:
 
 
 def register(subs) -> None:
-    from ..cli import _int_at_least, _positive_float, int_list
+    from ..core.planning import ALGORITHMS
+    from ..core.surrogate.registry import ENGINES
+    from .options import int_at_least, int_list, positive_seconds
 
     p = subs.add_parser(
         "bench", help="run benchmark trials (problems x algorithms) into a results folder",
@@ -56,21 +58,21 @@ def register(subs) -> None:
     p.add_argument("--problems", type=_list, metavar="P1,P2,...",
                    help="problem names or YAML files; 'character' pools the 26 letters, taken in turn "
                         "(default: singulate-33,separate-25,character,sorting-24,sorting-100)")
-    p.add_argument("--algorithms", type=_list, default=["ils", "egreedy"], metavar="A1,A2",
-                   help="ils and/or egreedy (default both)")
+    p.add_argument("--algorithms", type=_list, default=list(ALGORITHMS), metavar="A1,A2",
+                   help=f"{' and/or '.join(ALGORITHMS)} (default all)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--trials", type=_int_at_least(1), default=20, metavar="N",
+    g.add_argument("--trials", type=int_at_least(1), default=20, metavar="N",
                    help="trials per problem and algorithm: seeds 0..N-1 (default 20)")
     g.add_argument("--seeds", type=int_list("seeds"), metavar="LIST", help="explicit seeds, e.g. 0-19 or 3,5,8")
     p.add_argument("--trials-per", type=_per_problem, default={}, metavar="P=N,...",
                    help="fewer or more trials for some problems, e.g. sorting-100=10 (seeds 0..N-1)")
-    p.add_argument("--workers", type=_int_at_least(1), metavar="N",
+    p.add_argument("--workers", type=int_at_least(1), metavar="N",
                    help=f"worker processes (default: all cores, here {os.cpu_count()})")
-    p.add_argument("--time-limit", type=_positive_float, metavar="S",
+    p.add_argument("--time-limit", type=positive_seconds, metavar="S",
                    help="planning time limit for every trial (default: each problem's planner.time_limit_s)")
-    p.add_argument("--max-iterations", type=_int_at_least(1), metavar="N",
+    p.add_argument("--max-iterations", type=int_at_least(1), metavar="N",
                    help="stop each trial after N policy steps (for quick, deterministic runs)")
-    p.add_argument("--engine", choices=("quasistatic", "box2d"), default="quasistatic",
+    p.add_argument("--engine", choices=tuple(ENGINES), default="quasistatic",
                    help="push simulator (default: quasistatic surrogate)")
     p.add_argument("--set", dest="settings", type=_setting, action="append", default=[], metavar="KEY=VALUE",
                    help="override a planner parameter for every trial, e.g. local_search_steps=30")

@@ -21,7 +21,7 @@ def _finite(text: str) -> float:
 
 
 def register(subs) -> None:
-    from ..cli import int_list, positive_number
+    from .options import int_list, positive_number
 
     p = subs.add_parser(
         "estimate", help="print the block poses seen in one camera image (JSON)",

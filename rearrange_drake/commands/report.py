@@ -20,12 +20,11 @@ def register(subs) -> None:
 
 
 def cmd_report(args) -> int:
-    import os
-
     from ..bench.report import make_report
     from ..bench.results import load_campaign
-    from ..cli import check_writable
     from ..core.errors import InputError
+    from ..core.files import write_text_atomic
+    from .options import check_writable
 
     meta, records = load_campaign(args.folder)
     if not records:
@@ -42,8 +41,6 @@ def cmd_report(args) -> int:
         except OSError as exc:
             raise InputError(args.notes, "", f"cannot read notes: {exc.strerror}") from None
     text = make_report(meta, records, out_path=out, plot_path=plot, extra=extra)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, out)
+    write_text_atomic(text, out)
     print(f"report: {len(records)} trials -> {out}" + (f" and {plot}" if plot else ""), flush=True)
     return 0

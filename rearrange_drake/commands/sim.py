@@ -22,7 +22,7 @@ from ..core.errors import InputError
 
 
 def register(subparsers) -> None:
-    from ..cli import _output_path, _positive_float
+    from .options import output_path as _output_path, positive_seconds as _positive_float
 
     p = subparsers.add_parser(
         "sim", help="execute a saved plan with the arm in the Drake station",
@@ -40,7 +40,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=_output_path, metavar="ERRORS.json", help="write the per-block errors as JSON")
     p.add_argument("--realtime-rate", type=float, default=None, metavar="R",
                    help="target real-time rate (0: as fast as possible; default the scenario's "
-                        "simulator_target_realtime_rate)")
+                        "simulator_config.target_realtime_rate)")
     p.add_argument("--push-timeout", type=_positive_float, default=60.0, metavar="S",
                    help="simulated seconds after which a push that has not finished counts as timed out (60)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress line; only the summary")
@@ -50,7 +50,7 @@ def register(subparsers) -> None:
 # --------------------------------------------------------------------------- inputs
 def load_target(target: str):
     """(Scenario, Problem) for a scenario name/file or a problem name/file."""
-    from ..core.problem import load_problem
+    from ..core.problem_file import load_problem
     from ..robot.scenario import LoadScenario, resolve_scenario_path
 
     path = Path(target)
@@ -76,9 +76,7 @@ def load_target(target: str):
         except InputError:
             load_problem(target)  # raises a one-line InputError for unknown names
             scenario = _scenario_for_problem(target)
-    from ..robot.scenario import scenario_problem
-
-    return scenario, scenario_problem(scenario)
+    return scenario, load_problem(scenario.problem)
 
 
 def _scenario_for_problem(problem: str):
@@ -190,8 +188,9 @@ def _stats(v) -> dict:
 
 # --------------------------------------------------------------------------- command
 def cmd_sim(args) -> int:
-    from ..cli import check_writable
-    from ..core.plan_io import read_plan, task_from_plan, write_bytes_atomic, write_json_atomic
+    from .options import check_writable
+    from ..core.files import write_bytes_atomic, write_json_atomic
+    from ..core.plan_io import read_plan, task_from_plan
 
     for opt, path in (("--out", args.out), ("--record", args.record)):
         if path is not None:
@@ -215,7 +214,7 @@ def cmd_sim(args) -> int:
             raise InputError("", "--meshcat" if args.meshcat else "--record", " ".join(str(exc).split())) from None
         if args.meshcat and not args.quiet:
             print(f"meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
-    rate = scenario.simulator_target_realtime_rate if args.realtime_rate is None else args.realtime_rate
+    rate = scenario.simulator_config.target_realtime_rate if args.realtime_rate is None else args.realtime_rate
     sim = ArmPushSim(scenario, task, meshcat=meshcat, realtime_rate=rate)
     if meshcat is not None:
         add_goal_markers(meshcat, task, sim.mpu)  # before recording: a recording keeps transforms only

@@ -5,10 +5,13 @@ core is quick to import and usable without a robot. The Drake layer,
 :mod:`rearrange_drake.robot`, builds on it; the core never imports the robot layer.
 
 - :mod:`.problem` (model), :mod:`.problem_file` (YAML parser and validator), :mod:`.initial_states`
-  (random and packed starts), :mod:`.goals` (distance functions, TERMINAL);
-- :mod:`.surrogate` (push engines: the quasi-static numba surrogate and Box2D);
+  (random and packed starts, state checks), :mod:`.goal_groups` (goals resolved against a state),
+  :mod:`.goals` (distance functions, TERMINAL);
+- :mod:`.surrogate` (push engines: the interface and push statuses, the quasi-static numba
+  surrogate, Box2D, the engines by name);
 - :mod:`.planning` (push sampling, epsilon-greedy policy, ILS, the ``Planner`` facade);
 - :mod:`.plan_io` (plan files), :mod:`.render` (pictures), :mod:`.library`, :mod:`.words`,
-  :mod:`.font` (the problem library and word problems), :mod:`.data_paths`, :mod:`.files`,
-  :mod:`.errors`, :mod:`.geometry`.
+  :mod:`.font` (the problem library and word problems), :mod:`.data_paths`, :mod:`.files`
+  (YAML reading, atomic writes), :mod:`.colors`, :mod:`.errors`, :mod:`.geometry` (rectangles,
+  angle wrapping).
 """

@@ -1,7 +1,7 @@
-"""Planar rectangle geometry in plain NumPy (validation, sampling checks, tests).
+"""Planar geometry in plain NumPy (validation, sampling checks, tests), and angle wrapping.
 
 Poses are (x, y, theta [rad]); sizes are full side lengths (sx, sy).
-The surrogate has its own compiled versions of these tests.
+The surrogate has its own compiled versions of the rectangle tests.
 """
 
 from __future__ import annotations
@@ -10,6 +10,17 @@ import math
 
 import numpy as np
 from numba import njit
+
+
+def wrap_angle(d, period=2 * math.pi):
+    """Angle(s) ``d`` [rad] wrapped into [-period/2, period/2) (a block of rotational symmetry
+    order k compares angles modulo ``period`` = 2 pi / k). Takes floats or NumPy arrays;
+    :data:`wrap_angle_kernel` is the same function compiled for numba kernels."""
+    return d - period * np.floor(d / period + 0.5)
+
+
+wrap_angle_kernel = njit(cache=True, inline="always")(wrap_angle)
+""":func:`wrap_angle` for compiled (numba) code: the one formula, compiled."""
 
 
 def box_corners(pose, size) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Goal distance functions (paper section V): weighted Euclidean and linear assignment.
 
-A task's goals are goal groups (see :class:`rearrange_drake.core.problem.GoalGroup`):
+A task's goals are goal groups (see :class:`rearrange_drake.core.goal_groups.GoalGroup`):
 
 - an *unlimited* group lets every block take its nearest goal slot. A group with a
   single slot is the paper's weighted Euclidean distance to one goal (eq. 2);
@@ -23,12 +23,15 @@ the cost inside its rollout loop.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit
 
-from .problem import Task
+from .geometry import wrap_angle_kernel
+
+if TYPE_CHECKING:
+    from .problem import Task
 
 _BIG = 1e18
 
@@ -74,17 +77,12 @@ def goal_arrays(task: Task) -> GoalArrays:
 
 # --------------------------------------------------------------------------- kernels
 @njit(cache=True, inline="always")
-def wrap_angle(d, period):
-    """Wrap an angle difference into [-period/2, period/2)."""
-    return d - period * math.floor(d / period + 0.5)
-
-
-@njit(cache=True, inline="always")
 def pose_distance(x, y, th, gx, gy, gth, w0, w1, w2, period):
-    """Weighted Euclidean distance of a pose to a goal pose, angle wrapped to symmetry."""
+    """Weighted Euclidean distance of a pose to a goal pose, angle wrapped to symmetry
+    (:func:`~rearrange_drake.core.geometry.wrap_angle`)."""
     dx = x - gx
     dy = y - gy
-    dt = wrap_angle(th - gth, period)
+    dt = wrap_angle_kernel(th - gth, period)
     return math.sqrt(w0 * dx * dx + w1 * dy * dy + w2 * dt * dt)
 
 

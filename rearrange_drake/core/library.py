@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .problem import library_names, load_problem
+from .problem_file import library_names, load_problem
 
 COLUMNS = ("name", "num_blocks", "packing_factor", "num_classes", "units", "description")
 HEADINGS = {"name": "name", "num_blocks": "blocks", "packing_factor": "pf", "num_classes": "classes",

@@ -1,4 +1,4 @@
-"""Plan files: a planner result as JSON, written atomically, read back with validation.
+"""Plan files: a planner result as JSON, read back with validation.
 
 A plan file is one JSON object (``format: rearrange-plan``, ``version: 1``). Lengths
 are in the problem's length unit (``units.length``; ``units.meters_per_unit`` converts
@@ -7,7 +7,8 @@ Each push is the pusher's pre-push pose ``start`` ``[x, y, theta]`` (theta is th
 direction's angle; the fence lies across it), the unit ``direction`` ``[vx, vy]``, the
 pusher travel actually executed (``distance``, at most ``max_distance``), whether it is
 ``greedy``, the targeted ``block``, the predicted ``cost`` to goal after it and,
-optionally, the predicted ``state`` after it.
+optionally, the predicted ``state`` after it. Write a plan with
+:func:`~rearrange_drake.core.files.write_json_atomic`.
 
 :func:`read_plan` checks all of that and raises :class:`InputError` naming the file
 and the field; :func:`task_from_plan` rebuilds the planning task of a plan (the
@@ -19,14 +20,16 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import InputError
-from .problem import Task
+from .problem_file import load_problem
+
+if TYPE_CHECKING:
+    from .problem import Task
 
 PLAN_FORMAT = "rearrange-plan"
 PLAN_VERSION = 1
@@ -88,67 +91,6 @@ def plan_to_json(result: Any, task: Task, *, include_states: bool = False,
         "pushes": [_push_json(s, include_states) for s in result.steps],
         "trace": [[_f(t, 4), _f(c), int(a), int(n)] for t, c, a, n in result.trace],
     }
-
-
-def dumps_plan(data: Any) -> str:
-    """JSON text, compact but readable: a top-level object gets one key per line and its
-    lists (states, pushes, trace) one item per line. NaN/inf are refused."""
-    if not isinstance(data, dict):
-        return json.dumps(data, allow_nan=False) + "\n"
-    lines = []
-    for key, value in data.items():
-        head = f" {json.dumps(key)}: "
-        if isinstance(value, list) and value and all(isinstance(v, (list, dict)) for v in value):
-            items = ",\n  ".join(json.dumps(v, allow_nan=False) for v in value)
-            lines.append(f"{head}[\n  {items}\n ]")
-        else:
-            lines.append(head + json.dumps(value, allow_nan=False))
-    return "{\n" + ",\n".join(lines) + "\n}\n"
-
-
-def _new_file_mode(path: Path) -> int:
-    """The mode a plainly created file would get (or the existing file's mode):
-    ``mkstemp`` makes 0600 files, which other users and tools could not read."""
-    try:
-        return path.stat().st_mode & 0o7777
-    except OSError:
-        mask = os.umask(0)
-        os.umask(mask)
-        return 0o666 & ~mask
-
-
-def write_bytes_atomic(data: bytes, path: str | os.PathLike) -> Path:
-    """Write ``data`` to ``path`` atomically: a temp file in the same folder, fsync'd,
-    then ``os.replace``; readers see the old file or the new one, never half of one.
-
-    Raises InputError (naming the path) if the folder does not exist or is not writable.
-    """
-    path = Path(path)
-    try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
-                                   suffix=".tmp")
-    except OSError as exc:
-        raise InputError(str(path), "", f"cannot write: {exc.strerror or exc}") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, _new_file_mode(path))
-        os.replace(tmp, path)
-    except BaseException as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        if isinstance(exc, OSError):
-            raise InputError(str(path), "", f"cannot write: {exc.strerror or exc}") from None
-        raise
-    return path
-
-
-def write_json_atomic(data: Any, path: str | os.PathLike) -> Path:
-    """Write ``data`` as JSON to ``path`` atomically (see :func:`write_bytes_atomic`).
-    The text is made first, so unserialisable data (NaN, inf) leaves ``path`` untouched."""
-    return write_bytes_atomic(dumps_plan(data).encode("utf-8"), path)
 
 
 # --------------------------------------------------------------------------- reading
@@ -309,8 +251,6 @@ def plan_states(plan: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
 def task_from_plan(plan: dict[str, Any], problem_file: str | None = None) -> Task:
     """The task a plan was made for: its problem file (or ``problem_file``) with the
     plan's initial state (goals resolved against it)."""
-    from .problem import load_problem
-
     problem = load_problem(problem_file or plan["problem_file"])
     initial, _ = plan_states(plan)
     if len(initial) != problem.num_blocks:

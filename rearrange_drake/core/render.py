@@ -25,7 +25,7 @@ from matplotlib import colors as mcolors  # noqa: E402
 from matplotlib.patches import Ellipse, Polygon, Rectangle  # noqa: E402
 
 from .geometry import box_corners  # noqa: E402
-from .plan_io import write_bytes_atomic  # noqa: E402
+from .files import write_bytes_atomic  # noqa: E402
 from .problem import Task  # noqa: E402
 
 LARGE_TOLERANCE = 0.5

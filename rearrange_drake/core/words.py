@@ -8,7 +8,7 @@ and one linear-assignment goal per letter, a colour per letter. Lengths are in m
 (section VI-A): one letter of identical 4 x 4 blocks, in paper units.
 
 Both return the problem as plain data (the YAML mapping); :func:`write_problem`
-validates such a mapping with :func:`~rearrange_drake.core.problem.parse_problem` and
+validates such a mapping with :func:`~rearrange_drake.core.problem_file.parse_problem` and
 writes it atomically.
 """
 
@@ -16,15 +16,16 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from . import font
+from .colors import color_value
 from .errors import ProblemError
-from .problem import _COLORS, parse_problem
+from .files import write_text_atomic
+from .problem_file import parse_problem
 
 DEFAULT_PALETTE = ("blue", "yellow", "red", "green", "orange", "purple", "pink", "cyan", "brown", "grey")
 """Letter colours, cycled; the first four are Word-IcRa's (blue I, yellow c, red R, green a)."""
@@ -51,17 +52,6 @@ def _r(v: float) -> float:
 def _font_summary() -> str:
     chars = sorted(c for c in font.FONT if c != " ")
     return "".join(chars) + " and space"
-
-
-def _color_value(name: str, source: str, key: str) -> str:
-    """A palette name as its hex colour; a '#rrggbb' string as is."""
-    if isinstance(name, str) and name.lower() in _COLORS:
-        return _COLORS[name.lower()]
-    if isinstance(name, str) and len(name) == 7 and name.startswith("#") and \
-            all(c in "0123456789abcdefABCDEF" for c in name[1:]):
-        return name
-    raise ProblemError(source, key, f"unknown colour {name!r} (use '#rrggbb' or one of "
-                                    f"{', '.join(sorted(_COLORS))})")
 
 
 def make_word_problem(text: str, *, colors: list[str] | None = None,
@@ -121,7 +111,7 @@ def make_word_problem(text: str, *, colors: list[str] | None = None,
         points = [(cx + ox * block_mm, cy + oy * block_mm) for ox, oy in font.glyph_offsets(ch)]
         li = len(letters)
         label = palette[li % len(palette)]
-        color = _color_value(label, source, f"colors[{li % len(palette)}]")
+        color = color_value(label, source, f"colors[{li % len(palette)}]")
         letters.append((f"L{li}-{ch}", color, points))
         labels.append(f"{len(points)} {label} {ch!r}")
 
@@ -237,23 +227,9 @@ def dump_problem(data: dict[str, Any], header: str | None = None) -> str:
 
 
 def write_problem(data: dict[str, Any], path: str | os.PathLike, header: str | None = None) -> Path:
-    """Validate ``data`` with parse_problem and write it as YAML to ``path`` atomically.
-
-    The text goes to a temporary file in the same folder, which then replaces ``path``
-    (``os.replace``), so readers never see a half-written file. Returns the path.
-    """
+    """Validate ``data`` with parse_problem and write it as YAML to ``path`` atomically
+    (:func:`~rearrange_drake.core.files.write_bytes_atomic`: readers never see a half-written
+    file). Returns the path."""
     path = Path(path)
     parse_problem(data, source=str(path), default_name=path.stem)
-    text = dump_problem(data, header)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text_atomic(dump_problem(data, header), path)

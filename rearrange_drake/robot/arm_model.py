@@ -20,7 +20,7 @@ This module imports pydrake only inside its functions; :func:`arm_sdf` is plain 
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Sequence
 
 ARM_MODEL_NAME = "iiwa"
 BASE_LINK = "iiwa_link_0"
@@ -60,14 +60,14 @@ FENCE_MOUNT_YAW_RAD = math.pi / 4
 the four axis-aligned push directions need joint 7 near +-45 or +-135 degrees, away from
 its +-175 degree limits."""
 
-DEFAULT_BASE_XYZ_M = [0.0, -0.55, -0.3]
+DEFAULT_BASE_XYZ_M = (0.0, -0.55, -0.3)
 """Arm base (``iiwa_link_0``) in the world: on a pedestal 0.3 m below the table top, 0.55 m
 beyond the centre of the workspace's -y edge (outside the table), centred in x. Reaches the sorting-32 / word-icra workspace (420 x 310 mm
 centred at the origin, plus the 20 mm out-of-bounds margin) at push height with the fence
 vertical, for any push direction (tests/test_arm_model.py)."""
 DEFAULT_BASE_YAW_RAD = math.pi / 2
 """Base yaw: the arm's +x axis points along world +y, towards the workspace."""
-DEFAULT_HOME_POSITIONS_RAD = [0.0, 0.1, 0.0, -1.45, 0.0, 1.59, 0.0]
+DEFAULT_HOME_POSITIONS_RAD = (0.0, 0.1, 0.0, -1.45, 0.0, 1.59, 0.0)
 """Home posture: tool pointing straight down, ``pusher_tip`` about 0.21 m above the table
 at (0, -0.11) m, the near half of the workspace (joint 2 - joint 4 + joint 6 = pi, so link
 7's z axis is -z_W)."""
@@ -270,41 +270,18 @@ def _build_arm(plant, *, model_name, fence_width_m, fence_thickness_m, fence_hei
     return instance
 
 
-def _get(obj: Any, name: str, default: Any = None) -> Any:
-    return default if obj is None else getattr(obj, name, default)
-
-
-def fence_dimensions(scenario: Any = None) -> dict[str, float]:
-    """Fence width, thickness and height in metres for a scenario (or the defaults).
-
-    ``scenario.pusher.width_m`` / ``thickness_m`` of None take the problem's pusher length
-    and thickness times the scenario's metres per problem unit.
-    """
-    pusher = _get(scenario, "pusher")
-    width, thick = _get(pusher, "width_m"), _get(pusher, "thickness_m")
-    height = _get(pusher, "height_m", None) or DEFAULT_FENCE_HEIGHT_M
-    if scenario is not None and (width is None or thick is None):
-        from . import scenario as scenario_module  # S's module
-        problem = scenario_module.scenario_problem(scenario)
-        mpu = scenario_module.problem_to_world(scenario)
-        width = problem.pusher.length * mpu if width is None else width
-        thick = problem.pusher.thickness * mpu if thick is None else thick
-    return {"fence_width_m": float(width or DEFAULT_FENCE_WIDTH_M),
-            "fence_thickness_m": float(thick or DEFAULT_FENCE_THICKNESS_M),
-            "fence_height_m": float(height)}
-
-
-def AddArm(plant, *, scenario: Any = None, base_xyz_m: Sequence[float] | None = None,
-           base_yaw_rad: float | None = None, home_positions_rad: Sequence[float] | None = None,
-           fence_width_m: float | None = None, fence_thickness_m: float | None = None,
-           fence_height_m: float | None = None, tool_length_m: float = DEFAULT_TOOL_LENGTH_M,
+def AddArm(plant, *, base_xyz_m: Sequence[float] = DEFAULT_BASE_XYZ_M,
+           base_yaw_rad: float = DEFAULT_BASE_YAW_RAD,
+           home_positions_rad: Sequence[float] = DEFAULT_HOME_POSITIONS_RAD,
+           fence_width_m: float = DEFAULT_FENCE_WIDTH_M, fence_thickness_m: float = DEFAULT_FENCE_THICKNESS_M,
+           fence_height_m: float = DEFAULT_FENCE_HEIGHT_M, tool_length_m: float = DEFAULT_TOOL_LENGTH_M,
            fence_friction: float = DEFAULT_FENCE_FRICTION, model_name: str = ARM_MODEL_NAME):
-    """Parse the arm into ``plant``, weld ``iiwa_link_0`` at the base pose, set the home
-    posture as the joints' default angles, and return the ModelInstanceIndex.
+    """Add the arm to ``plant`` (before ``plant.Finalize()``), weld ``iiwa_link_0`` at the base
+    pose (``base_xyz_m`` in the world, m; ``base_yaw_rad`` about world z), set the home posture
+    (7, rad) as the joints' default angles, and return the ModelInstanceIndex.
 
-    Values come from the keyword arguments, else from ``scenario`` (``scenario.arm`` base
-    pose and home posture, ``scenario.pusher`` fence size, see :func:`fence_dimensions`),
-    else from the module defaults. Call before ``plant.Finalize()``.
+    Fence and tool dimensions are in metres (see the module docstring); a station's values come
+    from its :class:`~rearrange_drake.robot.station_spec.StationSpec` (``spec.arm_kwargs``).
 
     The model is built with the MultibodyPlant API, not parsed from :func:`arm_sdf`: in
     Drake 1.51 constructing a ``Parser`` raises when ``DRAKE_ALLOW_NETWORK=none`` (its
@@ -313,22 +290,15 @@ def AddArm(plant, *, scenario: Any = None, base_xyz_m: Sequence[float] | None = 
     """
     from pydrake.math import RigidTransform, RollPitchYaw
 
-    arm = _get(scenario, "arm")
-    xyz = list(base_xyz_m if base_xyz_m is not None else _get(arm, "base_xyz_m") or DEFAULT_BASE_XYZ_M)
-    yaw = base_yaw_rad if base_yaw_rad is not None else _get(arm, "base_yaw_rad", DEFAULT_BASE_YAW_RAD)
-    home = list(home_positions_rad if home_positions_rad is not None
-                else _get(arm, "home_positions_rad") or DEFAULT_HOME_POSITIONS_RAD)
+    xyz = [float(v) for v in base_xyz_m]
+    home = [float(v) for v in home_positions_rad]
     if len(xyz) != 3 or len(home) != 7:
         raise ValueError(f"base_xyz_m needs 3 values and home_positions_rad 7, got {xyz}, {home}")
-    dims = fence_dimensions(scenario)
-    for key, v in (("fence_width_m", fence_width_m), ("fence_thickness_m", fence_thickness_m),
-                   ("fence_height_m", fence_height_m)):
-        if v is not None:
-            dims[key] = float(v)
-    instance = _build_arm(plant, model_name=model_name, tool_length_m=tool_length_m,
-                          fence_friction=fence_friction, **dims)
+    instance = _build_arm(plant, model_name=model_name, fence_width_m=float(fence_width_m),
+                          fence_thickness_m=float(fence_thickness_m), fence_height_m=float(fence_height_m),
+                          tool_length_m=float(tool_length_m), fence_friction=float(fence_friction))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASE_LINK, instance),
-                     RigidTransform(RollPitchYaw(0.0, 0.0, float(yaw)), [float(v) for v in xyz]))
+                     RigidTransform(RollPitchYaw(0.0, 0.0, float(base_yaw_rad)), xyz))
     for name, q in zip(JOINT_NAMES, home):
         plant.GetJointByName(name, instance).set_default_angle(float(q))
     return instance

@@ -19,12 +19,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..core.files import write_bytes_atomic
 from .tags import check_tag_id, tag_image
 
 GENERATOR_VERSION = 2
@@ -68,26 +68,6 @@ def default_cache_dir() -> Path:
         return Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "rearrange_drake"
-
-
-def hex_to_rgb(color: str) -> tuple[float, float, float]:
-    """``#rrggbb`` (or ``rrggbb``) to an RGB triple in 0..1."""
-    c = color.lstrip("#")
-    if len(c) != 6:
-        raise ValueError(f"colour must be #rrggbb, got {color!r}")
-    return tuple(int(c[i:i + 2], 16) / 255.0 for i in (0, 2, 4))  # type: ignore[return-value]
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _atlas_png(spec: BlockSpec) -> bytes:
@@ -230,11 +210,11 @@ def write_block_model(spec: BlockSpec, cache_dir: str | os.PathLike | None = Non
         return sdf
     folder.mkdir(parents=True, exist_ok=True)
     stem = f"block_{spec.block_id}"
-    _atomic_write(folder / f"{stem}.png", _atlas_png(spec))
-    _atomic_write(folder / f"{stem}.mtl", _mtl_text(f"{stem}.png").encode())
-    _atomic_write(folder / f"{stem}.obj", _obj_text(spec, f"{stem}.mtl").encode())
-    _atomic_write(folder / f"{stem}_collision.obj", _collision_obj_text(spec).encode())
-    _atomic_write(sdf, _sdf_text(spec, f"{stem}.obj").encode())  # last: its presence marks completion
+    write_bytes_atomic(_atlas_png(spec), folder / f"{stem}.png")
+    write_bytes_atomic(_mtl_text(f"{stem}.png").encode(), folder / f"{stem}.mtl")
+    write_bytes_atomic(_obj_text(spec, f"{stem}.mtl").encode(), folder / f"{stem}.obj")
+    write_bytes_atomic(_collision_obj_text(spec).encode(), folder / f"{stem}_collision.obj")
+    write_bytes_atomic(_sdf_text(spec, f"{stem}.obj").encode(), sdf)  # last: its presence marks completion
     return sdf
 
 
@@ -287,4 +267,4 @@ def AddBlock(plant, spec: BlockSpec, cache_dir: str | os.PathLike | None = None)
 
 
 __all__ = ["AddBlock", "BlockSpec", "COLLISION_SHAPES", "block_proximity_properties", "GENERATOR_VERSION", "RATTLE_ASYMMETRY_M", "TEXTURE_PIXELS",
-           "default_cache_dir", "hex_to_rgb", "write_block_model", "write_block_models"]
+           "default_cache_dir", "write_block_model", "write_block_models"]

@@ -12,8 +12,9 @@ Example (``models/scenarios/smoke.yaml``)::
       under_table: {width: 640, height: 480, ...}
 
 Units are SI (metres, seconds, radians, kilograms, pascals) except ``problem``, whose poses are
-in the problem's own units; ``meters_per_unit`` maps them to the world (see the contract: world
-origin at the table-top centre, z up).
+in the problem's own units; ``meters_per_unit`` maps them to the world (world origin at the
+table-top centre, z up). Optional fields (None: "the problem's value") are resolved into numbers
+once, by :func:`rearrange_drake.robot.station_spec.ResolveStationSpec`.
 """
 
 # No ``from __future__ import annotations`` here: Drake's yaml_load_typed reads the dataclass
@@ -26,31 +27,23 @@ from pathlib import Path
 from typing import Optional
 
 from pydrake.lcm import DrakeLcmParams
+from pydrake.manipulation import IiwaDriver
 from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 from pydrake.visualization import VisualizationConfig
 
 from ..core.errors import InputError
+from .closed_loop_config import ClosedLoopConfig, closed_loop_errors
+from .arm_model import DEFAULT_BASE_XYZ_M, DEFAULT_BASE_YAW_RAD, DEFAULT_HOME_POSITIONS_RAD
 
 ESTIMATORS = ("ground_truth", "apriltag")
+"""The values of ``Scenario.estimator`` (built by
+:func:`rearrange_drake.robot.perception.wiring.AddPoseEstimator`)."""
 
-
-def _arm_defaults():
-    from . import arm_model
-
-    return arm_model
-
-
-def _default_base_xyz() -> list[float]:
-    return list(_arm_defaults().DEFAULT_BASE_XYZ_M)
-
-
-def _default_base_yaw() -> float:
-    return float(_arm_defaults().DEFAULT_BASE_YAW_RAD)
-
-
-def _default_home() -> list[float]:
-    return list(_arm_defaults().DEFAULT_HOME_POSITIONS_RAD)
+IIWA_CONTROL_MODE = "position_and_torque"
+"""The only iiwa driver control mode the station supports: its inputs are ``iiwa.position``
+and ``iiwa.feedforward_torque``."""
 
 
 @dc.dataclass
@@ -100,20 +93,26 @@ class TableConfig:
     color_rgba: list[float] = dc.field(default_factory=lambda: [0.82, 0.74, 0.6, 1.0])
 
 
+def _default_driver() -> IiwaDriver:
+    return IiwaDriver(control_mode=IIWA_CONTROL_MODE)
+
+
 @dc.dataclass
 class ArmConfig:
     """Arm base pose in the world, home posture and the simulated joint controller.
 
-    Defaults come from :mod:`rearrange_drake.robot.arm_model`. ``kp_gains`` (7, 1/s^2, None: Drake's
-    iiwa driver defaults) are the position gains of the simulated driver's inverse-dynamics
-    controller; ``ext_joint_filter_tau_s`` the time constant of its external-torque filter.
+    Base pose and home posture default to :mod:`rearrange_drake.robot.arm_model`'s.
+    ``driver`` is Drake's ``IiwaDriver`` config, passed as it is to ``SimIiwaDriver`` in
+    simulation: ``desired_kp_gains`` (7, 1/s^2, None: Drake's iiwa defaults) are the position
+    gains of its inverse-dynamics controller, ``ext_joint_filter_tau`` (s) the time constant of
+    its external-torque filter; ``control_mode`` must be ``position_and_torque``. Example:
+    ``arm: {driver: {desired_kp_gains: [100, 100, 100, 100, 100, 100, 100]}}``.
     """
 
-    base_xyz_m: list[float] = dc.field(default_factory=_default_base_xyz)
-    base_yaw_rad: float = dc.field(default_factory=_default_base_yaw)
-    home_positions_rad: list[float] = dc.field(default_factory=_default_home)
-    kp_gains: Optional[list[float]] = None
-    ext_joint_filter_tau_s: float = 0.01
+    base_xyz_m: list[float] = dc.field(default_factory=lambda: list(DEFAULT_BASE_XYZ_M))
+    base_yaw_rad: float = DEFAULT_BASE_YAW_RAD
+    home_positions_rad: list[float] = dc.field(default_factory=lambda: list(DEFAULT_HOME_POSITIONS_RAD))
+    driver: IiwaDriver = dc.field(default_factory=_default_driver)
 
 
 @dc.dataclass
@@ -147,21 +146,27 @@ def _default_lcm_buses() -> dict:
 class Scenario:
     """Everything the station needs (see the module docstring).
 
-    - ``problem``: a library problem name or a problem file path; ``seed``: the initial state's
-      seed (``scenario_task``).
+    - ``problem``: a library problem name or a problem file path; ``seed``: the seed the task's
+      initial state is drawn with (``problem.make_task(seed)``).
     - ``meters_per_unit``: metres per problem length unit (None: the problem's own
       ``units.meters_per_unit``; 0.001 for mm problems, 0.00635 for paper-unit problems).
     - ``block``, ``table``, ``arm``, ``pusher``: see their classes.
     - ``plant_config``: Drake's MultibodyPlantConfig (time step 2 ms, ``lagged``, hydroelastic
-      with fallback by default: measured fastest with the least drift, design.md section 4).
+      with fallback by default; the alternatives' speed and accuracy are compared in
+      ``benchmarks/sim_speed.md`` and ``benchmarks/time_step_check.md``).
     - ``cameras``: name -> CameraConfig (applied with ApplyCameraConfig; the config's ``name``
       is set to the key).
     - ``estimator``: ``ground_truth`` or ``apriltag`` (the station's ``estimated_poses``).
     - ``visualization``: used when the station gets a Meshcat.
     - ``lcm_buses``: bus name -> DrakeLcmParams. The hardware station talks to the robot on
-      ``default``; the default is the process-local ``memq://`` so nothing leaves the process
+      ``arm.driver.lcm_bus`` (``default``); the default is the process-local ``memq://`` so nothing leaves the process
       unless a scenario names a real URL (e.g. ``udpm://239.255.76.67:7667?ttl=0``).
-    - ``simulator_target_realtime_rate``: used by ``rearrange sim`` (0: as fast as possible).
+    - ``simulator_config``: Drake's SimulatorConfig for whoever simulates the station (target
+      real-time rate 0: as fast as possible; apply it with
+      ``ApplySimulatorConfig(scenario.simulator_config, simulator)``); ``rearrange sim`` reads
+      its ``target_realtime_rate``.
+    - ``closed_loop``: how the planner system runs the loop (``rearrange run``; see
+      :class:`~rearrange_drake.robot.closed_loop_config.ClosedLoopConfig`).
     """
 
     problem: str = "sorting-32"
@@ -176,11 +181,13 @@ class Scenario:
     estimator: str = "ground_truth"
     visualization: VisualizationConfig = dc.field(default_factory=VisualizationConfig)
     lcm_buses: dict[str, DrakeLcmParams] = dc.field(default_factory=_default_lcm_buses)
-    simulator_target_realtime_rate: float = 0.0
+    simulator_config: SimulatorConfig = dc.field(default_factory=SimulatorConfig)
+    closed_loop: ClosedLoopConfig = dc.field(default_factory=ClosedLoopConfig)
     publish_camera_images_lcm: bool = False
-    """Also publish each camera's images on LCM (``DRAKE_RGBD_CAMERA_IMAGES_<name>``) at its
-    ``fps``, as ApplyCameraConfig does; off by default (the images are the station's output
-    ports, rendered only when something reads them)."""
+    """Also publish each camera's images on LCM (``DRAKE_RGBD_CAMERA_IMAGES_<name>``, on the
+    camera's ``lcm_bus`` of ``lcm_buses``) at its ``fps``, as ApplyCameraConfig does. Off by
+    default: the station then gives ApplyCameraConfig Drake's opt-out bus (``memq://null``), so
+    the images are only the station's output ports, rendered when something reads them."""
     source: str = ""
     """Where the scenario came from (set by LoadScenario; for error messages)."""
 
@@ -333,12 +340,15 @@ def validate_scenario(scenario: Scenario) -> None:
         raise _fail(scenario, "arm.base_xyz_m", f"needs 3 values, got {len(a.base_xyz_m)}")
     if len(a.home_positions_rad) != 7:
         raise _fail(scenario, "arm.home_positions_rad", f"needs 7 values, got {len(a.home_positions_rad)}")
-    if a.kp_gains is not None:
-        if len(a.kp_gains) != 7:
-            raise _fail(scenario, "arm.kp_gains", f"needs 7 values, got {len(a.kp_gains)}")
-        for i, k in enumerate(a.kp_gains):
-            _positive(scenario, f"arm.kp_gains[{i}]", k)
-    _positive(scenario, "arm.ext_joint_filter_tau_s", a.ext_joint_filter_tau_s)
+    d = a.driver
+    if d.control_mode != IIWA_CONTROL_MODE:
+        raise _fail(scenario, "arm.driver.control_mode", f"must be {IIWA_CONTROL_MODE}, got {d.control_mode!r}")
+    if d.desired_kp_gains is not None:
+        if len(d.desired_kp_gains) != 7:
+            raise _fail(scenario, "arm.driver.desired_kp_gains", f"needs 7 values, got {len(d.desired_kp_gains)}")
+        for i, k in enumerate(d.desired_kp_gains):
+            _positive(scenario, f"arm.driver.desired_kp_gains[{i}]", float(k))
+    _positive(scenario, "arm.driver.ext_joint_filter_tau", d.ext_joint_filter_tau)
     p = scenario.pusher
     for key in ("width_m", "thickness_m"):
         _positive(scenario, f"pusher.{key}", getattr(p, key), allow_none=True)
@@ -355,28 +365,10 @@ def validate_scenario(scenario: Scenario) -> None:
         if not name or any(c in name for c in "./ "):
             raise _fail(scenario, f"cameras.{name}", "camera names must be non-empty without '.', '/' or spaces")
         _positive(scenario, f"cameras.{name}.fps", cam.fps)
-    _positive(scenario, "simulator_target_realtime_rate", scenario.simulator_target_realtime_rate, nonneg=True)
-
-
-def scenario_problem(scenario: Scenario):
-    """The scenario's Problem (``load_problem(scenario.problem)``)."""
-    from ..core.problem import load_problem
-
-    return load_problem(scenario.problem)
-
-
-def problem_to_world(scenario: Scenario, problem=None) -> float:
-    """Metres per problem length unit: ``scenario.meters_per_unit`` or the problem's own."""
-    if scenario.meters_per_unit is not None:
-        return float(scenario.meters_per_unit)
-    problem = problem if problem is not None else scenario_problem(scenario)
-    return float(problem.units.meters_per_unit)
-
-
-def scenario_task(scenario: Scenario, problem=None):
-    """The Task (initial state and goals, problem units) drawn with ``scenario.seed``."""
-    problem = problem if problem is not None else scenario_problem(scenario)
-    return problem.make_task(scenario.seed)
+    _positive(scenario, "simulator_config.target_realtime_rate", scenario.simulator_config.target_realtime_rate,
+              nonneg=True)
+    for key, message in closed_loop_errors(scenario.closed_loop):
+        raise _fail(scenario, f"closed_loop.{key}", message)
 
 
 def camera_configs(scenario: Scenario) -> dict[str, CameraConfig]:
@@ -389,6 +381,5 @@ def camera_configs(scenario: Scenario) -> dict[str, CameraConfig]:
     return out
 
 
-__all__ = ["ArmConfig", "BlockPhysics", "ESTIMATORS", "LoadScenario", "PusherConfig", "Scenario", "TableConfig",
-           "camera_configs", "problem_to_world", "resolve_scenario_path", "scenario_problem", "scenario_task",
-           "scenarios_dir", "validate_scenario"]
+__all__ = ["ArmConfig", "BlockPhysics", "ESTIMATORS", "IIWA_CONTROL_MODE", "LoadScenario", "PusherConfig", "Scenario",
+           "TableConfig", "camera_configs", "resolve_scenario_path", "scenarios_dir", "validate_scenario"]

@@ -1,7 +1,7 @@
 """The rearrangement station: the simulated tabletop (or the LCM interface to the real arm).
 
 ``MakeRearrangementStation(scenario)`` returns a Diagram with the same arm ports in simulation
-and on hardware (see the contract, ``/work/notes/contract.md``):
+and on hardware, so a controller built against one runs against the other:
 
 - inputs ``iiwa.position`` (7, rad) and ``iiwa.feedforward_torque`` (7, N m);
 - outputs ``iiwa.position_commanded``, ``iiwa.position_measured``, ``iiwa.velocity_estimated``
@@ -10,26 +10,24 @@ and on hardware (see the contract, ``/work/notes/contract.md``):
 
 Simulation only: ``block_poses`` (3n: x_m, y_m, yaw_rad per block in id order, ground truth),
 ``estimated_poses`` (abstract ``EstimatedPoses`` from the estimator chosen by
-``scenario.estimator``, when :mod:`rearrange_drake.robot.perception` provides ``AddPoseEstimator``),
+``scenario.estimator``, :func:`rearrange_drake.robot.perception.wiring.AddPoseEstimator`),
 ``contact_results``, ``query_object``, ``body_poses``, ``iiwa.state_estimated`` (14: q, v),
-and per camera ``<name>.rgb_image`` / ``<name>.depth_image_32f``.
+and per camera ``<name>.rgb_image`` / ``<name>.depth_image_32f``. Hardware only:
+``iiwa.time_measured``.
 
 In simulation the plant (named ``plant``) holds the table (a rigid hydroelastic half space for
-contact, a visual slab that cameras do not render), one compliant
-hydroelastic block per problem block (model and body ``block_k``) and the arm (model ``iiwa``,
+contact, a visual slab that cameras do not render), one compliant hydroelastic block per
+problem block (model and body ``block_k``) and the arm (model ``iiwa``,
 :mod:`rearrange_drake.robot.arm_model`) under Drake's simulated iiwa driver (inverse dynamics
-position control plus feed-forward torque, the iiwa's "position_and_torque" mode).
+position control plus feed-forward torque, the iiwa's "position_and_torque" mode, configured
+by ``scenario.arm.driver``). Every number comes from a
+:class:`~rearrange_drake.robot.station_spec.StationSpec`, resolved once.
 On hardware there is no plant: the inputs go out as ``lcmt_iiwa_command`` on ``IIWA_COMMAND``
-and the outputs come from ``lcmt_iiwa_status`` on ``IIWA_STATUS`` (``scenario.lcm_buses``'s
-``default`` bus, or the ``lcm`` argument).
+and the outputs come from ``lcmt_iiwa_status`` on ``IIWA_STATUS`` (the bus
+``scenario.arm.driver.lcm_bus`` of ``scenario.lcm_buses``, or the ``lcm`` argument).
 """
 
 from __future__ import annotations
-
-import os
-from pathlib import Path
-
-import numpy as np
 
 from ..core.data_paths import models_dir
 from ..core.errors import InputError
@@ -39,6 +37,7 @@ IIWA_STATUS_CHANNEL = "IIWA_STATUS"
 IIWA_OUTPUTS = ("position_commanded", "position_measured", "velocity_estimated", "torque_commanded",
                 "torque_measured", "torque_external")
 IIWA_LCM_PERIOD_S = 0.005
+"""Period of the hardware station's ``lcmt_iiwa_command`` messages (s)."""
 
 
 def AddRearrangementPackage(package_map) -> None:
@@ -51,75 +50,7 @@ def AddRearrangementPackage(package_map) -> None:
         package_map.AddPackageXml(str(models_dir() / "package.xml"))
 
 
-def block_specs(scenario, problem=None):
-    """BlockSpec per problem block (SI), from the scenario's block physics and the problem."""
-    from .block_models import BlockSpec, hex_to_rgb
-    from .scenario import problem_to_world, scenario_problem
-
-    problem = problem if problem is not None else scenario_problem(scenario)
-    mpu = problem_to_world(scenario, problem)
-    bp = scenario.block
-    specs = []
-    for b in problem.blocks:
-        sx, sy = (bp.size_m, bp.size_m) if bp.size_m is not None else (b.size[0] * mpu, b.size[1] * mpu)
-        sz = bp.height_m if bp.height_m is not None else min(sx, sy)
-        mu_s = bp.static_friction if bp.static_friction is not None else problem.surrogate.block_friction
-        mu_d = bp.dynamic_friction if bp.dynamic_friction is not None else mu_s
-        if mu_d > mu_s:
-            raise InputError(scenario.source or "<scenario>", "block.dynamic_friction",
-                             f"must be <= static friction ({mu_s}), got {mu_d}")
-        try:
-            color = hex_to_rgb(b.color)
-        except ValueError:
-            color = (0.6, 0.6, 0.6)
-        specs.append(BlockSpec(block_id=b.id, size_m=(float(sx), float(sy), float(sz)), color_rgb=color,
-                               mass_kg=bp.mass_kg, static_friction=float(mu_s), dynamic_friction=float(mu_d),
-                               hydroelastic_modulus_pa=bp.hydroelastic_modulus_pa,
-                               hunt_crossley_dissipation_s_per_m=bp.hunt_crossley_dissipation_s_per_m,
-                               relaxation_time_s=bp.relaxation_time_s, collision_shape=bp.collision_shape,
-                               collision_height_trim_m=bp.collision_height_trim_m))
-    return specs
-
-
-def initial_block_poses_world(scenario, task, specs) -> np.ndarray:
-    """(n, 3) x_m, y_m, yaw_rad of the task's initial state in the world."""
-    from .scenario import problem_to_world
-
-    mpu = problem_to_world(scenario, task.problem)
-    s = np.asarray(task.initial_state, dtype=np.float64)
-    if s.shape != (len(specs), 3):
-        raise ValueError(f"task has {s.shape[0]} blocks, the scenario's problem {len(specs)}")
-    return np.column_stack([s[:, 0] * mpu, s[:, 1] * mpu, s[:, 2]])
-
-
-def _leaf_block_poses(n_bodies_indices):
-    from pydrake.common.value import AbstractValue
-    from pydrake.math import RigidTransform
-    from pydrake.systems.framework import BasicVector, LeafSystem
-
-    class BlockPoses(LeafSystem):
-        """Input ``body_poses`` (the plant's); output ``block_poses`` (3n: x_m, y_m, yaw_rad)."""
-
-        def __init__(self, body_indices):
-            super().__init__()
-            self._idx = [int(i) for i in body_indices]
-            self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-            self.DeclareVectorOutputPort("block_poses", BasicVector(3 * len(self._idx)), self._calc)
-
-        def _calc(self, context, output):
-            poses = self.get_input_port(0).Eval(context)
-            out = np.empty(3 * len(self._idx))
-            for k, i in enumerate(self._idx):
-                X = poses[i]
-                R = X.rotation().matrix()
-                p = X.translation()
-                out[3 * k:3 * k + 3] = (p[0], p[1], np.arctan2(R[1, 0], R[0, 0]))
-            output.SetFromVector(out)
-
-    return BlockPoses(n_bodies_indices)
-
-
-def _add_table(plant, scenario):
+def _add_table(plant, spec):
     """The table: a visual slab (illustration only, so cameras see through it) whose top face
     is the world's z = 0 plane, and its contact geometry on the world body: a rigid hydroelastic
     half space z <= 0 (default) or the slab as a rigid hydroelastic box (``table.contact_shape``).
@@ -129,8 +60,8 @@ def _add_table(plant, scenario):
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import CoulombFriction
 
-    t = scenario.table
-    sx, sy, sz = (float(v) for v in t.size_m)
+    t = spec.scenario.table
+    sx, sy, sz = spec.table_size_m
     visual = GeometryInstance(RigidTransform([0.0, 0.0, -sz / 2]), Box(sx, sy, sz), "table_top_visual")
     illustration = IllustrationProperties()
     illustration.AddProperty("phong", "diffuse", Rgba(*[float(c) for c in t.color_rgba]))
@@ -167,181 +98,192 @@ class _DropDrakeMessage:
 _HALF_SPACE_WARNING = _DropDrakeMessage("half spaces are not currently supported for deformable contact")
 
 
-def _add_blocks(plant, scenario, task, specs, cache_dir):
+def _add_blocks(plant, spec, cache_dir):
+    """One block per BlockSpec, resting on the table at its initial pose; returns the bodies."""
     from pydrake.math import RigidTransform, RotationMatrix
 
     from .block_models import AddBlock
 
-    poses = initial_block_poses_world(scenario, task, specs)
     bodies = []
-    for spec, pose in zip(specs, poses):
-        body = AddBlock(plant, spec, cache_dir)
-        z = spec.collision_size_m[2] / 2
+    for block, (x, y, yaw) in zip(spec.blocks, spec.initial_block_poses_m):
+        body = AddBlock(plant, block, cache_dir)
+        z = block.collision_size_m[2] / 2
         plant.SetDefaultFloatingBaseBodyPose(
-            body, RigidTransform(RotationMatrix.MakeZRotation(float(pose[2])), [float(pose[0]), float(pose[1]), z]))
+            body, RigidTransform(RotationMatrix.MakeZRotation(float(yaw)), [float(x), float(y), z]))
         bodies.append(body)
     return bodies
 
 
-def _add_sim_driver(builder, plant, iiwa, scenario):
-    from pydrake.manipulation import IiwaDriver, SimIiwaDriver
+def _add_sim_driver(builder, plant, iiwa, spec):
+    """Drake's SimIiwaDriver for the arm, configured by ``scenario.arm.driver`` (an IiwaDriver);
+    its controller plant (the arm alone) is owned by the diagram through a SharedPointerSystem.
+
+    (Drake's ``ApplyDriverConfig`` for an IiwaDriver builds the LCM-commanded simulation of
+    ``examples/hardware_sim``; the station exports the driver's ports instead.)
+    """
+    from pydrake.manipulation import SimIiwaDriver
     from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.primitives import SharedPointerSystem
 
     from .arm_model import AddArm
 
-    controller_plant = MultibodyPlant(time_step=scenario.plant_config.time_step)
-    AddArm(controller_plant, scenario=scenario)
+    controller_plant = MultibodyPlant(time_step=spec.scenario.plant_config.time_step)
+    AddArm(controller_plant, **spec.arm_kwargs)
     controller_plant.Finalize()
-    config = IiwaDriver(control_mode="position_and_torque", ext_joint_filter_tau=scenario.arm.ext_joint_filter_tau_s,
-                        lcm_status_period=IIWA_LCM_PERIOD_S)
-    if scenario.arm.kp_gains is not None:
-        config.desired_kp_gains = np.asarray(scenario.arm.kp_gains, dtype=float)
-    driver = SimIiwaDriver.AddToBuilder(builder=builder, plant=plant, iiwa_instance=iiwa, driver_config=config,
-                                        controller_plant=controller_plant)
+    # SimIiwaDriver keeps only a reference to the controller plant: the diagram owns it.
+    builder.AddNamedSystem("iiwa_controller_plant", SharedPointerSystem(controller_plant))
+    driver = SimIiwaDriver.AddToBuilder(builder=builder, plant=plant, iiwa_instance=iiwa,
+                                        driver_config=spec.scenario.arm.driver, controller_plant=controller_plant)
     driver.set_name("iiwa_driver")
-    return driver, controller_plant
+    return driver
 
 
 def _add_cameras(builder, plant, scene_graph, scenario, lcm_buses):
+    """One RgbdSensor per scenario camera, by ApplyCameraConfig; returns (name, config, sensor).
+
+    Without ``scenario.publish_camera_images_lcm`` the cameras get Drake's LCM opt-out bus
+    (``memq://null``), for which ApplyCameraConfig adds no image publisher: a publisher renders
+    at the camera's fps even when nothing reads the images, while the station's image ports
+    render only on demand. The sensor is the system ApplyCameraConfig names
+    ``rgbd_sensor_<name>``.
+    """
+    from pydrake.lcm import DrakeLcm
+    from pydrake.systems.lcm import LcmBuses
     from pydrake.systems.sensors import ApplyCameraConfig
 
     from .scenario import camera_configs
 
+    no_lcm = None if scenario.publish_camera_images_lcm else DrakeLcm(LcmBuses.kLcmUrlMemqNull)
     cameras = []
     for name, config in camera_configs(scenario).items():
         if not config.renderer_class:
             config.renderer_class = "RenderEngineVtk"
         try:
-            ApplyCameraConfig(config=config, builder=builder, lcm_buses=lcm_buses, plant=plant, scene_graph=scene_graph)
+            ApplyCameraConfig(config=config, builder=builder, lcm_buses=lcm_buses, plant=plant, scene_graph=scene_graph,
+                              lcm=no_lcm)
         except Exception as exc:
             raise InputError(scenario.source or "<scenario>", f"cameras.{name}", " ".join(str(exc).split())) from None
-        sensor = builder.GetSubsystemByName(f"rgbd_sensor_{name}")
-        if not scenario.publish_camera_images_lcm:
-            # ApplyCameraConfig always adds an image publisher, which renders at fps even when no
-            # one reads the images; the station exports the sensor's ports instead.
-            for system in list(builder.GetSystems()):
-                if system.get_name() in (f"image_to_lcm_{name}", f"LcmPublisherSystem(DRAKE_RGBD_CAMERA_IMAGES_{name})"):
-                    builder.RemoveSystem(system)
-        cameras.append((name, config, sensor))
+        cameras.append((name, config, builder.GetSubsystemByName(f"rgbd_sensor_{name}")))
     return cameras
 
 
-def _add_estimator(builder, scenario, specs, block_poses_port, cameras):
-    """``estimated_poses`` from P's AddPoseEstimator, or None when it is not available."""
-    try:
-        from .perception.wiring import AddPoseEstimator
-    except ImportError:
-        return None
+def _add_estimator(builder, spec, block_poses_port, cameras):
+    """The scenario's pose estimator (AddPoseEstimator); returns its ``estimated_poses`` port."""
+    from .perception.wiring import AddPoseEstimator
+
     rgb = [(name, config, sensor.GetOutputPort("color_image")) for name, config, sensor in cameras]
     try:
-        return AddPoseEstimator(builder, scenario=scenario, block_ids=[s.block_id for s in specs],
-                                block_size_m=specs[0].size_m if specs else 0.0254,
+        return AddPoseEstimator(builder, scenario=spec.scenario, block_ids=spec.block_ids,
+                                block_size_m=spec.blocks[0].size_m if spec.blocks else 0.0254,
                                 block_poses_port=block_poses_port, cameras=rgb)
     except ValueError as exc:
-        raise InputError(scenario.source or "<scenario>", "estimator", " ".join(str(exc).split())) from None
+        raise InputError(spec.source, "estimator", " ".join(str(exc).split())) from None
 
 
-def MakeRearrangementStation(scenario, *, meshcat=None, hardware: bool = False, task=None, lcm=None,
-                             block_cache_dir=None, problem=None):
+def MakeRearrangementStation(scenario, *, meshcat=None, hardware: bool = False, spec=None, lcm=None,
+                             block_cache_dir=None):
     """Build the station Diagram for ``scenario`` (a Scenario; see the module docstring for ports).
 
-    - ``meshcat``: a ``pydrake.geometry.Meshcat`` to visualize the simulation in (sim only).
+    - ``meshcat``: a ``pydrake.geometry.Meshcat`` to visualize the simulation in
+      (``scenario.visualization``; sim only).
     - ``hardware``: build the LCM interface to the real arm instead of the simulation.
-    - ``task``: the Task whose initial state places the blocks (default ``scenario_task``); its
-      problem defines the blocks (normally the scenario's problem).
-    - ``lcm``: a DrakeLcmInterface for the hardware station (default: a DrakeLcm on
-      ``scenario.lcm_buses["default"]``).
+    - ``spec``: the StationSpec to build the simulation from, resolved from this same
+      ``scenario`` (default ``ResolveStationSpec(scenario)``; to place the blocks at another
+      task's initial state pass ``ResolveStationSpec(scenario, task=task)``). Not used on hardware.
+    - ``lcm``: a DrakeLcmInterface for the hardware station (default: the bus
+      ``scenario.arm.driver.lcm_bus`` of ``scenario.lcm_buses``).
     - ``block_cache_dir``: where block models are generated (default
       :func:`rearrange_drake.robot.block_models.default_cache_dir`).
-    - ``problem``: the scenario's Problem if already loaded.
     """
     if hardware:
         return _make_hardware_station(scenario, lcm=lcm)
+    from .station_spec import ResolveStationSpec
+
+    if spec is None:
+        spec = ResolveStationSpec(scenario)
+    elif spec.scenario is not scenario:
+        raise ValueError("spec was resolved from a different Scenario object than the one given")
     # Drake warns (when a context is made) that a rigid half space gets no *deformable* contact;
     # the station has no deformable bodies, so that one message is dropped from the drake logger.
     _HALF_SPACE_WARNING.install()
-    return _make_sim_station(scenario, meshcat=meshcat, task=task, block_cache_dir=block_cache_dir,
-                             problem=problem)
+    return _make_sim_station(spec, meshcat=meshcat, block_cache_dir=block_cache_dir)
 
 
-def _make_sim_station(scenario, *, meshcat, task, block_cache_dir, problem):
+def _make_sim_station(spec, *, meshcat, block_cache_dir):
     from pydrake.multibody.plant import AddMultibodyPlant
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.lcm import ApplyLcmBusConfig
     from pydrake.visualization import ApplyVisualizationConfig
 
     from .arm_model import AddArm
-    from .scenario import scenario_problem, scenario_task
+    from .systems.block_poses import BlockPoses
 
-    problem = problem if problem is not None else (task.problem if task is not None else scenario_problem(scenario))
-    task = task if task is not None else scenario_task(scenario, problem)
-    specs = block_specs(scenario, problem)
-
+    scenario = spec.scenario
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
-    _add_table(plant, scenario)
-    bodies = _add_blocks(plant, scenario, task, specs, block_cache_dir)
-    iiwa = AddArm(plant, scenario=scenario)
+    _add_table(plant, spec)
+    bodies = _add_blocks(plant, spec, block_cache_dir)
+    iiwa = AddArm(plant, **spec.arm_kwargs)
     plant.Finalize()
 
-    driver, controller_plant = _add_sim_driver(builder, plant, iiwa, scenario)
+    driver = _add_sim_driver(builder, plant, iiwa, spec)
     builder.ExportInput(driver.GetInputPort("position"), "iiwa.position")
     builder.ExportInput(driver.GetInputPort("torque"), "iiwa.feedforward_torque")
     for name in IIWA_OUTPUTS:
         builder.ExportOutput(driver.GetOutputPort(name), f"iiwa.{name}")
     builder.ExportOutput(plant.get_state_output_port(iiwa), "iiwa.state_estimated")
 
-    poses = builder.AddSystem(_leaf_block_poses([b.index() for b in bodies]))
-    poses.set_name("block_poses")
-    builder.Connect(plant.get_body_poses_output_port(), poses.get_input_port(0))
-    builder.ExportOutput(poses.get_output_port(0), "block_poses")
+    poses = builder.AddNamedSystem("block_poses", BlockPoses([b.index() for b in bodies]))
+    builder.Connect(plant.get_body_poses_output_port(), poses.GetInputPort("body_poses"))
+    builder.ExportOutput(poses.GetOutputPort("block_poses"), "block_poses")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
 
-    lcm_buses = ApplyLcmBusConfig(lcm_buses=scenario.lcm_buses, builder=builder) if (scenario.cameras or meshcat) else None
+    publish_images = bool(scenario.cameras) and scenario.publish_camera_images_lcm
+    lcm_buses = (ApplyLcmBusConfig(lcm_buses=scenario.lcm_buses, builder=builder)
+                 if (publish_images or meshcat is not None) else None)
     cameras = _add_cameras(builder, plant, scene_graph, scenario, lcm_buses)
     for name, config, sensor in cameras:
         builder.ExportOutput(sensor.GetOutputPort("color_image"), f"{name}.rgb_image")
         builder.ExportOutput(sensor.GetOutputPort("depth_image_32f"), f"{name}.depth_image_32f")
-    estimated = _add_estimator(builder, scenario, specs, poses.get_output_port(0), cameras)
-    if estimated is not None:
-        builder.ExportOutput(estimated, "estimated_poses")
+    builder.ExportOutput(_add_estimator(builder, spec, poses.GetOutputPort("block_poses"), cameras),
+                         "estimated_poses")
     if meshcat is not None:
         ApplyVisualizationConfig(config=scenario.visualization, builder=builder, lcm_buses=lcm_buses, plant=plant,
                                  scene_graph=scene_graph, meshcat=meshcat)
     diagram = builder.Build()
     diagram.set_name("rearrangement_station")
-    diagram._controller_plant = controller_plant  # the driver keeps a reference; keep it alive
     return diagram
 
 
 def _make_hardware_station(scenario, *, lcm=None):
+    """The arm's ports over LCM: IiwaCommandSender -> IIWA_COMMAND, IIWA_STATUS -> IiwaStatusReceiver."""
     from drake import lcmt_iiwa_command, lcmt_iiwa_status
-    from pydrake.lcm import DrakeLcm
     from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, IiwaStatusReceiver
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+    from pydrake.systems.lcm import ApplyLcmBusConfig, LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+    from pydrake.systems.primitives import SharedPointerSystem
 
-    if lcm is None:
-        if "default" not in scenario.lcm_buses:
-            raise InputError(scenario.source or "<scenario>", "lcm_buses", "the hardware station needs a bus named 'default'")
-        lcm = DrakeLcm(scenario.lcm_buses["default"])
     builder = DiagramBuilder()
-    interface = builder.AddSystem(LcmInterfaceSystem(lcm))
-    interface.set_name("lcm")
-    sender = builder.AddSystem(IiwaCommandSender(7, IiwaControlMode.kPositionAndTorque))
-    sender.set_name("iiwa_command_sender")
-    publisher = builder.AddSystem(LcmPublisherSystem.Make(
-        channel=IIWA_COMMAND_CHANNEL, lcm_type=lcmt_iiwa_command, lcm=lcm, publish_period=IIWA_LCM_PERIOD_S,
+    if lcm is None:
+        bus = scenario.arm.driver.lcm_bus
+        if bus not in scenario.lcm_buses:
+            raise InputError(scenario.source or "<scenario>", "lcm_buses",
+                             f"the hardware station needs the bus {bus!r} (arm.driver.lcm_bus)")
+        # ApplyLcmBusConfig adds one LcmInterfaceSystem per bus (owning its DrakeLcm).
+        interface = ApplyLcmBusConfig(lcm_buses=scenario.lcm_buses, builder=builder).Find("The hardware station", bus)
+    else:
+        builder.AddNamedSystem("lcm_holder", SharedPointerSystem(lcm))  # the diagram keeps the LCM alive
+        interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    sender = builder.AddNamedSystem("iiwa_command_sender", IiwaCommandSender(7, IiwaControlMode.kPositionAndTorque))
+    publisher = builder.AddNamedSystem("iiwa_command_publisher", LcmPublisherSystem.Make(
+        channel=IIWA_COMMAND_CHANNEL, lcm_type=lcmt_iiwa_command, lcm=interface, publish_period=IIWA_LCM_PERIOD_S,
         use_cpp_serializer=True))
-    publisher.set_name("iiwa_command_publisher")
     builder.Connect(sender.get_output_port(), publisher.get_input_port())
-    subscriber = builder.AddSystem(LcmSubscriberSystem.Make(
+    subscriber = builder.AddNamedSystem("iiwa_status_subscriber", LcmSubscriberSystem.Make(
         channel=IIWA_STATUS_CHANNEL, lcm_type=lcmt_iiwa_status, lcm=interface, use_cpp_serializer=True))
-    subscriber.set_name("iiwa_status_subscriber")
-    receiver = builder.AddSystem(IiwaStatusReceiver(7))
-    receiver.set_name("iiwa_status_receiver")
+    receiver = builder.AddNamedSystem("iiwa_status_receiver", IiwaStatusReceiver(7))
     builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
     builder.ExportInput(sender.GetInputPort("position"), "iiwa.position")
     builder.ExportInput(sender.GetInputPort("torque"), "iiwa.feedforward_torque")
@@ -350,9 +292,8 @@ def _make_hardware_station(scenario, *, lcm=None):
     builder.ExportOutput(receiver.GetOutputPort("time_measured"), "iiwa.time_measured")
     diagram = builder.Build()
     diagram.set_name("rearrangement_station_hardware")
-    diagram._lcm = lcm  # keep the LCM alive as long as the diagram
     return diagram
 
 
-__all__ = ["AddRearrangementPackage", "IIWA_COMMAND_CHANNEL", "IIWA_OUTPUTS", "IIWA_STATUS_CHANNEL",
-           "MakeRearrangementStation", "block_specs", "initial_block_poses_world"]
+__all__ = ["AddRearrangementPackage", "IIWA_COMMAND_CHANNEL", "IIWA_LCM_PERIOD_S", "IIWA_OUTPUTS",
+           "IIWA_STATUS_CHANNEL", "MakeRearrangementStation"]

@@ -2,9 +2,14 @@
 
 "The problem's value unless the scenario sets it" is answered here and only here:
 :func:`ResolveStationSpec` loads the problem (once), draws the task with the scenario's seed,
-and turns every optional scenario field into a number in SI units. Model builders
-(:mod:`.arm_model`, :mod:`.block_models`), the station, the push controller and the diagram
-builder take a :class:`StationSpec` (or plain numbers from it), never the scenario.
+and turns every optional scenario field into a number in SI units (metres per problem unit,
+block sizes and friction, fence size, table bounds). Model builders (:mod:`.arm_model`,
+:mod:`.block_models`) take plain numbers or a BlockSpec; the station, the push controller and
+the diagram builder take a :class:`StationSpec`, so none of them reads an optional scenario
+field or loads the problem again. Example::
+
+    spec = ResolveStationSpec(LoadScenario(filename="smoke"))
+    station = MakeRearrangementStation(spec.scenario, spec=spec)
 """
 
 from __future__ import annotations
@@ -13,10 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.colors import hex_to_rgb
 from ..core.errors import InputError
-from ..core.problem import Problem, Task, load_problem
+from ..core.problem import Problem, Task
+from ..core.problem_file import load_problem
 from .arm_model import DEFAULT_FENCE_FRICTION, DEFAULT_TOOL_LENGTH_M
-from .block_models import BlockSpec, hex_to_rgb
+from .block_models import BlockSpec
 from .scenario import Scenario
 
 FALLBACK_BLOCK_RGB = (0.6, 0.6, 0.6)
@@ -63,7 +70,17 @@ class StationSpec:
 
     @property
     def block_ids(self) -> list[int]:
+        """The problem's block ids, in the order of ``blocks`` (and of ``block_poses``)."""
         return [b.block_id for b in self.blocks]
+
+    @property
+    def arm_kwargs(self) -> dict:
+        """Keyword arguments of :func:`rearrange_drake.robot.arm_model.AddArm` for this arm:
+        base pose, home posture and fence/tool dimensions (SI)."""
+        return dict(base_xyz_m=self.arm_base_xyz_m, base_yaw_rad=self.arm_base_yaw_rad,
+                    home_positions_rad=self.home_positions_rad, fence_width_m=self.fence_width_m,
+                    fence_thickness_m=self.fence_thickness_m, fence_height_m=self.fence_height_m,
+                    tool_length_m=self.tool_length_m, fence_friction=self.fence_friction)
 
     def to_world(self, state: np.ndarray) -> np.ndarray:
         """(n, 3) problem-unit poses -> x_m, y_m, yaw_rad."""
@@ -81,8 +98,14 @@ def _fail(scenario: Scenario, key: str, message: str) -> InputError:
 
 
 def ResolveStationSpec(scenario: Scenario, *, problem: Problem | None = None, task: Task | None = None) -> StationSpec:
-    """Resolve ``scenario`` (with its problem, loaded here unless given, and its task, drawn with
-    ``scenario.seed`` unless given) into a StationSpec. Raises InputError naming the field."""
+    """Resolve ``scenario`` into a StationSpec.
+
+    ``problem``: the scenario's Problem if already loaded (default ``load_problem(scenario.problem)``);
+    ``task``: the Task whose initial state places the blocks (default
+    ``problem.make_task(scenario.seed)``; its problem is used when ``problem`` is not given).
+    Raises InputError naming the scenario field at fault, ValueError when the task's block count
+    differs from the problem's.
+    """
     if task is not None and problem is None:
         problem = task.problem
     if problem is None:

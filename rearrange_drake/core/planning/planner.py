@@ -2,7 +2,7 @@
 
 Example::
 
-    from rearrange_drake.core.problem import load_problem
+    from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.core.planning import Planner
 
     task = load_problem("sorting-24").make_task(0)   # seed 0
@@ -19,12 +19,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..problem import PlannerParams, Task
-from ..surrogate.engine import PushEngine, make_engine
+from ..surrogate.base import PushEngine
+from ..surrogate.registry import make_engine
 from .actions import PushSampler
+from .forbidden import rejecter
 from .policy import EpsilonGreedyPolicy, PlanStep
 from .search import ProgressFn, epsilon_greedy, iterated_local_search
 
 ALGORITHMS = ("ils", "egreedy")
+"""The planning algorithms by name (what ``Planner(algorithm=...)`` and the command line accept):
+iterated local search (the paper's Algorithm 1) and the plain epsilon-greedy policy."""
 
 
 @dataclass
@@ -56,11 +60,15 @@ class Planner:
     """Plans pushes for one task with ILS (``ils``) or the plain epsilon-greedy policy
     (``egreedy``) on a push engine (``quasistatic`` surrogate, or ``box2d``).
 
-    ``params`` overrides the problem's planner parameters.
+    ``params`` overrides the problem's planner parameters. ``pusher_bounds`` (xmin, xmax,
+    ymin, ymax; default the workspace) is where the pusher may go, e.g. the part of a real
+    table beyond the workspace that the arm reaches; ``block_margin`` (length units) shrinks
+    the region pushed blocks must stay in (a margin against model error in a closed loop).
     """
 
     def __init__(self, task: Task, *, algorithm: str = "ils", engine: str | PushEngine = "quasistatic",
-                 params: PlannerParams | None = None):
+                 params: PlannerParams | None = None,
+                 pusher_bounds: tuple[float, float, float, float] | None = None, block_margin: float = 0.0):
         if algorithm not in ALGORITHMS:
             raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})")
         self.task = task
@@ -70,6 +78,8 @@ class Planner:
                        else make_engine(engine, task, block_region=self.params.block_region))
         self.sampler = PushSampler(task.problem, velocity_set_name=self.params.velocity_set,
                                    clearance=self.params.prepush_clearance)
+        if pusher_bounds is not None or block_margin:
+            set_regions(self.engine, self.sampler, pusher_bounds=pusher_bounds, block_margin=block_margin)
         self.policy = EpsilonGreedyPolicy(self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
                                           random_distance=self.params.random_distance)
         self.compile_time_s: float | None = None
@@ -82,14 +92,18 @@ class Planner:
 
     def plan(self, state: np.ndarray | None = None, *, seed: int = 0, time_limit_s: float | None = None,
              max_iterations: int | None = None, progress: ProgressFn | None = None,
-             rng: np.random.Generator | None = None, keep_states: bool = True) -> PlanResult:
+             rng: np.random.Generator | None = None, keep_states: bool = True,
+             warm_start: list[PlanStep] | None = None, forbidden=()) -> PlanResult:
         """Plan from ``state`` (default: the task's initial state).
 
         Stops at TERMINAL, after ``time_limit_s`` (default: the problem's limit) of
         planning, or after ``max_iterations`` policy steps. The planner's random
         choices come from ``rng`` or a generator seeded with ``seed``. With
         ``keep_states=False`` the steps carry no predicted states (``state`` is None),
-        which keeps long plans small in memory.
+        which keeps long plans small in memory. ``warm_start``: pushes from ``state`` to keep
+        as the start of the plan (the search goes on from their end). ``forbidden``:
+        :class:`~rearrange_drake.core.planning.forbidden.Forbidden` pushes the plan must not
+        execute from (near) the states they were aborted from.
         """
         compile_s = self.warmup()
         x0 = np.array(self.task.initial_state if state is None else state, dtype=np.float64)
@@ -99,15 +113,19 @@ class Planner:
         limit = self.params.time_limit_s if time_limit_s is None else time_limit_s
         rollouts0 = self.engine.rollouts
         t0 = time.perf_counter()
-        if self.algorithm == "ils":
-            out = iterated_local_search(self.policy, x0, rng, rho0=self.params.rho0,
-                                        local_search_steps=self.params.local_search_steps, time_limit_s=limit,
-                                        max_iterations=max_iterations, progress=progress,
-                                        keep_states=keep_states)
-        else:
-            out = epsilon_greedy(self.policy, x0, rng, greedy_probability=self.params.greedy_probability,
-                                 time_limit_s=limit, max_iterations=max_iterations, progress=progress,
-                                 keep_states=keep_states)
+        self.policy.reject = rejecter(self.task, forbidden) if forbidden else None
+        try:
+            if self.algorithm == "ils":
+                out = iterated_local_search(self.policy, x0, rng, rho0=self.params.rho0,
+                                            local_search_steps=self.params.local_search_steps, time_limit_s=limit,
+                                            max_iterations=max_iterations, progress=progress,
+                                            keep_states=keep_states, warm_start=warm_start)
+            else:
+                out = epsilon_greedy(self.policy, x0, rng, greedy_probability=self.params.greedy_probability,
+                                     time_limit_s=limit, max_iterations=max_iterations, progress=progress,
+                                     keep_states=keep_states, warm_start=warm_start)
+        finally:
+            self.policy.reject = None
         elapsed = time.perf_counter() - t0
         goals = self.engine.goals
         return PlanResult(
@@ -116,3 +134,28 @@ class Planner:
             objects_at_goal=int(goals.num_at_goal(out.final_state)), num_objects=goals.num_constrained,
             steps=out.steps, planning_time_s=elapsed, compile_time_s=compile_s, iterations=out.iterations,
             rollouts=self.engine.rollouts - rollouts0, trace=out.trace)
+
+
+def set_regions(engine: PushEngine, sampler: PushSampler | None = None, *,
+                pusher_bounds: tuple[float, float, float, float] | None = None,
+                block_bounds: tuple[float, float, float, float] | None = None, block_margin: float = 0.0) -> None:
+    """Give ``engine`` (and ``sampler``) another pusher region and/or blocks' region (xmin, xmax,
+    ymin, ymax, length units), the blocks' region shrunk by ``block_margin`` on every side
+    (see :class:`Planner`)."""
+    def check(name, b):
+        b = np.asarray(b, dtype=np.float64)
+        if b.shape != (4,) or not (b[0] < b[1] and b[2] < b[3]):
+            raise ValueError(f"{name} must be (xmin, xmax, ymin, ymax) with min < max, got {b.tolist()}")
+        return b
+
+    if pusher_bounds is not None:
+        engine.bounds = check("pusher_bounds", pusher_bounds)
+        if sampler is not None:
+            sampler.bounds = tuple(float(v) for v in engine.bounds)
+    if block_bounds is not None:
+        engine.block_bounds = check("block_bounds", block_bounds)
+    if block_margin:
+        m = float(block_margin)
+        engine.block_bounds = check("the block region less block_margin",
+                                    np.asarray(engine.block_bounds, dtype=np.float64) + np.array([m, -m, m, -m]))
+    engine.kernel_bounds = np.concatenate([engine.bounds, engine.block_bounds])

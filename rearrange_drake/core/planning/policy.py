@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..surrogate.engine import PushEngine
+from ..surrogate.base import PushEngine
 from .actions import Push, PushSampler
 
 
@@ -53,6 +53,7 @@ class EpsilonGreedyPolicy:
         self.random_distance = random_distance
         self.samples = 0  # policy steps taken
         self.failed_samples = 0  # no pre-push pose found
+        self.reject = None  # optional (state, Push) -> bool: pushes never to execute (e.g. aborted by a robot)
 
     def step(self, state: np.ndarray, cost: float, greedy_probability: float,
              rng: np.random.Generator) -> PlanStep | None:
@@ -64,6 +65,8 @@ class EpsilonGreedyPolicy:
                                    greedy_distance=self.greedy_distance, random_distance=self.random_distance)
         if push is None:
             self.failed_samples += 1
+            return None
+        if self.reject is not None and self.reject(state, push):
             return None
         r = self.engine.push(state, push.start, push.direction, push.max_distance, greedy=greedy)
         if not r.valid or r.distance <= 0.0:

@@ -113,10 +113,14 @@ class _Plan:
 
 def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                    greedy_probability: float, time_limit_s: float | None, max_iterations: int | None = None,
-                   progress: ProgressFn | None = None, keep_states: bool = True) -> SearchOutcome:
-    """Plain epsilon-greedy policy rollout: apply one policy step after another."""
+                   progress: ProgressFn | None = None, keep_states: bool = True,
+                   warm_start: list[PlanStep] | None = None) -> SearchOutcome:
+    """Plain epsilon-greedy policy rollout: apply one policy step after another (after the
+    pushes of ``warm_start``, which must start from ``state``, if given)."""
     clock = _Clock(time_limit_s, max_iterations, progress)
     plan = _Plan(policy.goals, state, keep_states=keep_states)
+    if warm_start:
+        plan.extend(list(warm_start), clock)
     while not plan.solved and not clock.out_of_budget():
         clock.iterations += 1
         step = policy.step(plan.x, plan.cost, greedy_probability, rng)
@@ -150,11 +154,15 @@ def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rn
 def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                           rho0: float, local_search_steps: int, time_limit_s: float | None,
                           max_iterations: int | None = None,
-                          progress: ProgressFn | None = None, keep_states: bool = True) -> SearchOutcome:
+                          progress: ProgressFn | None = None, keep_states: bool = True,
+                          warm_start: list[PlanStep] | None = None) -> SearchOutcome:
     """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
-    (or reach TERMINAL); repeat from the end of the kept sequence."""
+    (or reach TERMINAL); repeat from the end of the kept sequence. ``warm_start``: pushes
+    from ``state`` (e.g. the rest of an earlier plan, re-simulated) kept as the first sequence."""
     clock = _Clock(time_limit_s, max_iterations, progress)
     plan = _Plan(policy.goals, state, keep_states=keep_states)
+    if warm_start:
+        plan.extend(list(warm_start), clock)
     while not plan.solved and not clock.out_of_budget():
         seg, _, cs, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps, rho0=rho0,
                                             clock=clock)

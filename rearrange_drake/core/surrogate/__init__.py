@@ -1,5 +1,9 @@
-"""Planar push simulation: the fast quasi-static surrogate and the optional Box2D engine."""
+"""Planar push simulation: the engine interface (:mod:`.base`), the fast quasi-static
+surrogate (:mod:`.engine`, :mod:`.kernels`), the optional Box2D engine
+(:mod:`.box2d_engine`) and the engines by name (:mod:`.registry`)."""
 
-from .engine import BatchResult, PushEngine, PushResult, QuasiStaticEngine, make_engine
+from .base import BatchResult, PushEngine, PushResult, PushStatus
+from .engine import QuasiStaticEngine
+from .registry import ENGINES, make_engine
 
-__all__ = ["BatchResult", "PushEngine", "PushResult", "QuasiStaticEngine", "make_engine"]
+__all__ = ["BatchResult", "ENGINES", "PushEngine", "PushResult", "PushStatus", "QuasiStaticEngine", "make_engine"]

@@ -22,10 +22,10 @@ can be swapped in the planner and compared push by push:
   chains of blocks within one step: a straight chain compresses (5 touching blocks pushed
   6 units: the last lags 0.34, overlaps up to 0.12); ``advance=0.1`` (the surrogate's step)
   brings that under 0.03 at 4 times the cost;
-- status codes as in :mod:`.kernels`: 1 the pusher starts in collision (state unchanged),
-  2 a block's rotated extent would leave the workspace (random push: the input state is
-  returned; greedy push: the best state before), 3 the pusher would leave the workspace
-  (its travel is capped);
+- statuses (:class:`~.base.PushStatus`) as in :mod:`.kernels`: the pusher starts in
+  collision (state unchanged), a block's rotated extent would leave its region (random
+  push: the input state is returned; greedy push: the best state before), the pusher
+  would leave the workspace (its travel is capped);
 - greedy pushes evaluate the cost to goal after every step in which a block moved and
   return the state of minimum cost and the pusher travel where it occurred (0 and the
   input state if nothing lowered the cost); random pushes return the state after the
@@ -45,12 +45,15 @@ from __future__ import annotations
 
 import math
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..geometry import penetration_depth
-from ..problem import SurrogateParams, Task
-from .engine import PushEngine, PushResult, _unit
+from .base import PushEngine, PushResult, PushStatus, unit_vector
+
+if TYPE_CHECKING:
+    from ..problem import SurrogateParams, Task
 
 try:  # pragma: no cover - exercised by environments without box2d
     from Box2D import b2 as _b2
@@ -59,12 +62,6 @@ except ImportError as exc:  # pragma: no cover
     _IMPORT_ERROR = exc
 else:
     _IMPORT_ERROR = None
-
-STATUS_OK = 0
-STATUS_START_IN_COLLISION = 1
-STATUS_BLOCK_OUT_OF_BOUNDS = 2
-STATUS_PUSHER_AT_BOUNDARY = 3
-
 
 def _b2_polygon_radius() -> float:
     import Box2D
@@ -186,7 +183,7 @@ class Box2DEngine(PushEngine):
         state_in = np.ascontiguousarray(state, dtype=np.float64)
         n = state_in.shape[0]
         greedy = bool(greedy)
-        vx, vy = _unit(direction)
+        vx, vy = unit_vector(direction)
         sx, sy = float(start[0]), float(start[1])
         max_distance = float(max_distance)
         pht, phl = self.pusher_half
@@ -204,7 +201,7 @@ class Box2DEngine(PushEngine):
         for j in np.flatnonzero(d2 < (prad + self.rad) ** 2):
             if penetration_depth(pusher_pose, pusher_size, state_in[j], self.sizes[j]) > 1e-9:
                 self.cost_evaluations += evaluations
-                return PushResult(state_in.copy(), 0.0, cost0, STATUS_START_IN_COLLISION, greedy)
+                return PushResult(state_in.copy(), 0.0, cost0, PushStatus.START_IN_COLLISION, greedy)
 
         # the pusher may not leave the workspace: cap the travel
         xmin, xmax, ymin, ymax = (float(b) for b in self.bounds)
@@ -220,9 +217,9 @@ class Box2DEngine(PushEngine):
             cap = min(cap, (ymax - ext_y - sy) / vy)
         elif vy < -1e-12:
             cap = min(cap, (ymin + ext_y - sy) / vy)
-        status = STATUS_OK
+        status = PushStatus.OK
         if cap < max_distance - 1e-9:
-            status = STATUS_PUSHER_AT_BOUNDARY
+            status = PushStatus.PUSHER_AT_BOUNDARY
         cap = max(cap, 0.0)
 
         self._restore(state_in, sx, sy, pth)
@@ -289,7 +286,7 @@ class Box2DEngine(PushEngine):
                     if excursion(x, y, th, j) > exc0[j]:
                         out = True
             if out:
-                status = STATUS_BLOCK_OUT_OF_BOUNDS
+                status = PushStatus.BLOCK_OUT_OF_BOUNDS
                 travelled -= ds
                 break
             if greedy and not quiet:
@@ -304,7 +301,7 @@ class Box2DEngine(PushEngine):
             self.cost_evaluations += evaluations
             return PushResult(best_state.copy() if best_state is state_in else best_state,
                               best_dist, float(best_cost), status, True)
-        if status == STATUS_BLOCK_OUT_OF_BOUNDS:
+        if status == PushStatus.BLOCK_OUT_OF_BOUNDS:
             self.cost_evaluations += evaluations
             return PushResult(state_in.copy(), travelled, cost0, status, False)
         self.cost_evaluations += evaluations + 1

@@ -33,11 +33,13 @@ import numpy as np
 from numba import njit
 
 from ..goals import group_cost, tracker_init, tracker_update
+from .base import PushStatus
 
-STATUS_OK = 0
-STATUS_START_IN_COLLISION = 1
-STATUS_BLOCK_OUT_OF_BOUNDS = 2
-STATUS_PUSHER_AT_BOUNDARY = 3
+# the push statuses as plain ints, which numba compiles in as constants
+STATUS_OK = int(PushStatus.OK)
+STATUS_START_IN_COLLISION = int(PushStatus.START_IN_COLLISION)
+STATUS_BLOCK_OUT_OF_BOUNDS = int(PushStatus.BLOCK_OUT_OF_BOUNDS)
+STATUS_PUSHER_AT_BOUNDARY = int(PushStatus.PUSHER_AT_BOUNDARY)
 
 _EPS = 1e-12
 

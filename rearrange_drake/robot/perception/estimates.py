@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...core.geometry import wrap_angle as _wrap_angle
+
 REJECTION_REASONS = ("unknown_id", "duplicate", "implausible", "inconsistent")
 """Why a detection was not used: an id not in the scene, an id seen twice in one image, corners
 that are not a square of the tag's size on the tag plane, or cameras that disagree on a block."""
@@ -99,5 +101,6 @@ class EstimatedPoses:
 
 
 def wrap_angle(theta_rad):
-    """Angle(s) wrapped to (-pi, pi] (the range of atan2)."""
-    return np.pi - (np.pi - np.asarray(theta_rad, dtype=float)) % (2 * np.pi)
+    """Angle(s) wrapped to (-pi, pi] (the range of atan2): the core's
+    :func:`~rearrange_drake.core.geometry.wrap_angle` with the closed end at +pi."""
+    return -_wrap_angle(-np.asarray(theta_rad, dtype=float))

@@ -38,8 +38,17 @@ def _block_dims(block_size_m) -> tuple[float, float]:
 class AprilTagPoseEstimator(LeafSystem):
     """Block poses from the blocks' AprilTags in one or more camera images.
 
-    Input ports: ``<camera>.rgb_image`` (ImageRgba8U) per camera (unconnected ones are skipped).
-    Output port: ``estimated_poses`` (EstimatedPoses, ids in ``block_ids`` order).
+    .. pydrake_system::
+
+        name: AprilTagPoseEstimator
+        input_ports:
+        - <camera_name>.rgb_image (one per camera)
+        output_ports:
+        - estimated_poses
+
+    ``<camera_name>.rgb_image``: ImageRgba8U from the camera of that name (the same name as the
+    station's image output, so ports connect by name; unconnected ones are skipped).
+    ``estimated_poses``: EstimatedPoses (ids in ``block_ids`` order), computed from the state.
 
     Every ``period_s`` (and at initialization) it detects tag36h11 markers in each image (ArUco,
     corner refinement), intersects the corners' rays with the tag plane of each camera's view, fits
@@ -125,8 +134,20 @@ class AprilTagPoseEstimator(LeafSystem):
 
 
 class GroundTruthPoseEstimator(LeafSystem):
-    """The plant's block poses as an estimate: input ``block_poses`` (3n: x_m, y_m, yaw_rad per block
-    in ``block_ids`` order), output ``estimated_poses`` with every block seen now at the context time."""
+    """The plant's block poses as an estimate (for tests and as a perfect-perception baseline).
+
+    .. pydrake_system::
+
+        name: GroundTruthPoseEstimator
+        input_ports:
+        - block_poses
+        output_ports:
+        - estimated_poses
+
+    ``block_poses``: 3n vector, x_m, y_m, yaw_rad per block in ``block_ids`` order (the station's
+    ``block_poses``). ``estimated_poses``: EstimatedPoses with every block seen now at the
+    context time (yaw wrapped to (-pi, pi]).
+    """
 
     def __init__(self, block_ids: Sequence[int]):
         super().__init__()

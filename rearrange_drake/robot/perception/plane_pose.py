@@ -1,12 +1,13 @@
 """Planar tag pose from corner rays intersected with the known tag plane.
 
-A full 6-DoF PnP pose of a small tag seen square-on is ill-conditioned (centimetres of depth
-error, see design.md section 4); the tag's plane is known (z = 0 for a bottom face on the table,
-z = block height for a top face), so each corner's ray is intersected with that plane and a 2-D
-rigid transform (x, y, yaw) is fitted to the four points.
+A full 6-DoF PnP pose of a small tag seen square-on is ill-conditioned: its depth and tilt
+rest on sub-pixel differences between the corners, so corner noise becomes centimetres of depth
+error. The tag's plane is known (z = 0 for a bottom face on the table, z = block height for a
+top face), so each corner's ray is intersected with that plane and a 2-D rigid transform
+(x, y, yaw) is fitted to the four points.
 
 Corner order is OpenCV ArUco's: the marker image's top-left, top-right, bottom-right,
-bottom-left. Tag convention (``rearrange_drake/tags.py``): top face image right = block +x,
+bottom-left. Tag convention (:mod:`rearrange_drake.robot.tags`): top face image right = block +x,
 image up = block +y; bottom face (readable from below) image right = block +x, image up = block -y.
 """
 

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 from typing import Sequence
 
+from ..scenario import ESTIMATORS
 from .camera_model import camera_model_from_config
 from .estimator import DEFAULT_PERIOD_S, AprilTagPoseEstimator, GroundTruthPoseEstimator
-
-ESTIMATORS = ("ground_truth", "apriltag")
 
 
 def AddPoseEstimator(builder, *, scenario, block_ids: Sequence[int], block_size_m, block_poses_port=None,
                      cameras: Sequence = (), period_s: float = DEFAULT_PERIOD_S, name: str = "pose_estimator"):
-    """Add the estimator named by ``scenario.estimator`` to ``builder``; returns its
-    ``estimated_poses`` OutputPort.
+    """Add the estimator named by ``scenario.estimator`` (one of
+    :data:`rearrange_drake.robot.scenario.ESTIMATORS`; ``scenario`` may also be that name) to
+    ``builder``; returns its ``estimated_poses`` OutputPort.
 
     ``"ground_truth"``: a ``GroundTruthPoseEstimator`` fed by ``block_poses_port`` (3n vector).
     ``"apriltag"``: an ``AprilTagPoseEstimator`` over ``cameras``, a list of

@@ -20,43 +20,6 @@ from .push_controller import (MakeArmControllerPlant, PushCommand, PushControlle
                               PushStatus)
 
 
-def table_xy_bounds_m(station, problem=None, mpu: float | None = None,
-                      scenario=None) -> tuple[float, float, float, float]:
-    """(xmin, xmax, ymin, ymax) of the table top: ``scenario.table.size_m`` (centred at the
-    origin) when the scenario has it, else the table model's illustration box in the
-    station's SceneGraph, else the problem's workspace plus its out-of-bounds band."""
-    from pydrake.geometry import Box, Role
-
-    size = getattr(getattr(scenario, "table", None), "size_m", None)
-    if size is not None and len(size) >= 2:
-        return (-size[0] / 2, size[0] / 2, -size[1] / 2, size[1] / 2)
-    try:
-        plant = station.GetSubsystemByName("plant")
-        sg = station.GetSubsystemByName("scene_graph")
-        insp = sg.model_inspector()
-        table = plant.GetModelInstanceByName("table")
-        ctx = plant.CreateDefaultContext()
-        best = None
-        for bi in plant.GetBodyIndices(table):
-            body = plant.get_body(bi)
-            X_WB = plant.EvalBodyPoseInWorld(ctx, body)
-            for gid in insp.GetGeometries(plant.GetBodyFrameIdOrThrow(bi), Role.kIllustration):
-                shape = insp.GetShape(gid)
-                if isinstance(shape, Box):
-                    c = X_WB.multiply(insp.GetPoseInFrame(gid)).translation()
-                    w, d = shape.width() / 2, shape.depth() / 2
-                    best = (c[0] - w, c[0] + w, c[1] - d, c[1] + d)
-        if best is not None:
-            return best
-    except Exception:  # no such subsystem / model: fall back to the workspace
-        pass
-    if problem is None:
-        raise ValueError("no table box in the station and no problem to take the workspace from")
-    x0, x1, y0, y1 = problem.workspace.bounds
-    m = problem.workspace.out_of_bounds
-    return ((x0 - m) * mpu, (x1 + m) * mpu, (y0 - m) * mpu, (y1 + m) * mpu)
-
-
 class ArmPushSim:
     """The station plus a PushController, simulated push by push.
 
@@ -72,29 +35,26 @@ class ArmPushSim:
         from pydrake.systems.framework import DiagramBuilder
         from pydrake.systems.primitives import ConstantVectorSource
 
-        from ..scenario import problem_to_world, scenario_problem, scenario_task
         from ..station import MakeRearrangementStation
+        from ..station_spec import ResolveStationSpec
 
         self.scenario = scenario
-        self.problem = task.problem if task is not None else scenario_problem(scenario)
-        self.task = task if task is not None else scenario_task(scenario, self.problem)
-        self.mpu = problem_to_world(scenario, self.problem)
+        self.spec = ResolveStationSpec(scenario, task=task)
+        self.problem, self.task, self.mpu = self.spec.problem, self.spec.task, self.spec.meters_per_unit
         builder = DiagramBuilder()
-        station = builder.AddSystem(MakeRearrangementStation(scenario, meshcat=None, task=self.task))
+        station = builder.AddSystem(MakeRearrangementStation(scenario, meshcat=None, spec=self.spec))
         station.set_name("station")
         self.station = station
         plant = station.GetSubsystemByName("plant")
         self.plant = plant
         fence_ids = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(am.PUSHER_BODY))
-        overrides = dict(controller or {})
-        overrides.setdefault("table_xy_bounds_m", table_xy_bounds_m(station, self.problem, self.mpu, scenario))
-        self.params = PushControllerParams.from_scenario(scenario, **overrides)
-        ctrl = builder.AddSystem(PushController(MakeArmControllerPlant(scenario=scenario), self.params,
+        self.params = PushControllerParams.from_spec(self.spec, **(controller or {}))
+        ctrl = builder.AddSystem(PushController(MakeArmControllerPlant(self.spec), self.params,
                                                 fence_geometry_ids=fence_ids))
         ctrl.set_name("push_controller")
         self.controller = ctrl
-        builder.Connect(ctrl.GetOutputPort("iiwa.position"), station.GetInputPort("iiwa.position"))
-        builder.Connect(station.GetOutputPort("iiwa.position_measured"), ctrl.GetInputPort("iiwa.position_measured"))
+        builder.Connect(ctrl.GetOutputPort("position"), station.GetInputPort("iiwa.position"))
+        builder.Connect(station.GetOutputPort("iiwa.position_measured"), ctrl.GetInputPort("position_measured"))
         builder.Connect(station.GetOutputPort("contact_results"), ctrl.GetInputPort("contact_results"))
         zero = builder.AddSystem(ConstantVectorSource(np.zeros(7)))
         builder.Connect(zero.get_output_port(), station.GetInputPort("iiwa.feedforward_torque"))
@@ -136,7 +96,7 @@ class ArmPushSim:
                          .translation()[2] for b in self.problem.blocks])
 
     def status(self) -> PushStatus:
-        return self.controller.GetOutputPort("status").Eval(self.controller.GetMyContextFromRoot(self.context))
+        return self.controller.GetOutputPort("push_status").Eval(self.controller.GetMyContextFromRoot(self.context))
 
     # ------------------------------------------------------------------ pushes
     def command_from_plan(self, push_id: int, push: dict) -> PushCommand:

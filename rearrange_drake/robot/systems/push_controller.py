@@ -1,27 +1,30 @@
 """PushController: drives the arm's fence through one straight push at a time.
 
 A push (:class:`PushCommand`, world frame, SI) is executed as: move above the pre-push
-pose at the safe height, descend to the push height, push in a straight line at the set
-speed, lift, and retreat to the home posture. Waypoints come from Drake's
-InverseKinematics on a controller plant holding only the arm (:func:`MakeArmControllerPlant`);
-the straight push is a dense chain of IK knots (every ``knot_spacing_m``, each seeded by the
-previous one), so the fence tip follows the line to well under a millimetre; transit moves
-interpolate in joint space with smooth (zero end-velocity) time scaling and are checked by
-forward kinematics to stay above the safe height.
+pose at the safe height, descend to the push height, dwell, push in a straight line at the
+set speed, settle, lift, and (``return_home``) retreat to the home posture. The motion is
+planned by :class:`~.push_motion.PushMotionPlanner` when the command is taken: Drake's
+InverseKinematics on a controller plant holding only the arm
+(:func:`MakeArmControllerPlant`); the straight lines are dense chains of IK knots (every
+``knot_spacing_m``, each seeded by the previous one), so the fence tip follows the line to
+well under a millimetre; transit moves interpolate in joint space with smooth (zero
+end-velocity) time scaling and are checked by forward kinematics to stay above the safe
+height. The controller samples the planned PiecewisePolynomial at the context time.
 
 Faults are handled and reported in :class:`PushStatus` (mode ``aborted``, ``fault``):
 
 - ``invalid_command``: zero direction or a negative / non-finite distance.
 - ``internal``: any other error inside the controller's update (reported, not raised).
-- ``off_table``: the fence's swept path (start to end, its full width and thickness) leaves
-  the table rectangle: rejected before any motion.
+- ``off_table``: the fence's footprint (its full width and thickness) at the start or the
+  end of the push leaves the table rectangle: rejected before any motion.
 - ``unreachable``: IK finds no joint positions for a waypoint: aborted before any motion.
-- ``fence_on_block``: during the descent the fence stops on something (measured fence
-  height above the commanded one by more than ``landing_threshold_m``, or, when the
-  ``contact_results`` input is connected and ``fence_geometry_ids`` are given, a fence
-  contact whose force is mostly vertical, like the paper's linear potentiometer; side
-  contacts with a neighbouring block do not count): lift, back off ``back_off_m`` (3 mm) against the push direction keeping the push's
-  end point, and retry, at most ``max_retries`` (3) times; then lift, go home and abort.
+- ``fence_on_block``: during the descent or the dwell after it the fence stops on something
+  (measured fence height above the commanded one by more than ``landing_threshold_m``, or,
+  when the ``contact_results`` input is connected and ``fence_geometry_ids`` are given, a
+  fence contact whose force is mostly vertical, like the paper's linear potentiometer; side
+  contacts with a neighbouring block do not count): lift, back off ``back_off_m`` (3 mm)
+  against the push direction keeping the push's end point, and retry, at most
+  ``max_retries`` (3) times; then lift, go home (``return_home``) and abort.
 
 The controller never raises during a simulation: a fault ends the push and the controller
 waits for the next command (a command is taken when its ``id`` differs from the last one).
@@ -30,15 +33,19 @@ waits for the next command (a command is taken when its ``id`` differs from the 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from typing import Any, Sequence
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from .. import arm_model as am
+from .push_motion import PushMotionPlanner, PushPlanError, PushTrajectory
+
+if TYPE_CHECKING:
+    from ..station_spec import StationSpec
 
 MODES = ("idle", "busy", "done", "aborted")
 FAULTS = ("", "unreachable", "fence_on_block", "off_table", "invalid_command", "internal")
@@ -81,8 +88,19 @@ class PushStatus:
 
 @dataclass(frozen=True)
 class PushControllerParams:
-    """Motion settings (SI). ``table_xy_bounds_m`` = (xmin, xmax, ymin, ymax) of the table top,
-    None: no off-table check. Heights are of the fence's bottom edge above the table (z=0)."""
+    """Motion and fault-handling settings (SI: m, s, rad, N).
+
+    Speeds: ``speed_m_per_s`` (push), ``transit_speed_m_per_s`` (approach, home; a floor on
+    their duration), ``descent_speed_m_per_s`` (descend, lift), ``accel_m_per_s2`` (straight
+    lines' trapezoidal profile), ``joint_speed_fraction`` (of the joint velocity limits, in
+    transits). Heights, of the fence's bottom edge above the table (z=0): ``push_height_m``,
+    ``safe_height_m``. ``table_xy_bounds_m`` = (xmin, xmax, ymin, ymax) of the table top,
+    None: no off-table check. ``knot_spacing_m``: IK knot spacing on straight lines;
+    ``dwell_s``: stops before and after the push; ``return_home``: end each push at
+    ``home_positions_rad``. Landing on a block: detected from a tracking error above
+    ``landing_threshold_m`` or a vertical fence force above ``landing_force_n``; handled by
+    at most ``max_retries`` back-offs of ``back_off_m``. ``control_period_s``: update period.
+    """
 
     speed_m_per_s: float = 0.15
     transit_speed_m_per_s: float = 0.3
@@ -105,64 +123,44 @@ class PushControllerParams:
     control_period_s: float = 0.005
 
     @staticmethod
-    def from_scenario(scenario: Any, **overrides) -> "PushControllerParams":
-        """Settings from a Scenario (``pusher``, ``arm.home_positions_rad``; fence size as in
-        :func:`rearrange_drake.robot.arm_model.fence_dimensions`), then ``overrides``."""
-        p = scenario.pusher
-        dims = am.fence_dimensions(scenario)
+    def from_spec(spec: "StationSpec", **overrides) -> "PushControllerParams":
+        """Settings for the station ``spec``: fence width and thickness, home posture and
+        table bounds from the spec, speeds and heights from ``spec.scenario.pusher``, the
+        rest the defaults; then ``overrides`` (field name -> value)."""
+        p = spec.scenario.pusher
         kw = dict(speed_m_per_s=p.speed_m_per_s, transit_speed_m_per_s=p.transit_speed_m_per_s,
                   push_height_m=p.push_height_m, safe_height_m=p.safe_height_m,
-                  fence_width_m=dims["fence_width_m"], fence_thickness_m=dims["fence_thickness_m"])
-        home = getattr(getattr(scenario, "arm", None), "home_positions_rad", None)
-        if home:
-            kw["home_positions_rad"] = tuple(home)
+                  fence_width_m=spec.fence_width_m, fence_thickness_m=spec.fence_thickness_m,
+                  home_positions_rad=tuple(spec.home_positions_rad),
+                  table_xy_bounds_m=tuple(spec.table_xy_bounds_m))
         kw.update(overrides)
         return PushControllerParams(**kw)
 
 
-def MakeArmControllerPlant(*, scenario: Any = None, **arm_kwargs) -> MultibodyPlant:
-    """A finalized continuous MultibodyPlant holding only the arm (no SceneGraph), welded
-    at the same base pose as :func:`rearrange_drake.robot.arm_model.AddArm` would in the station."""
+def MakeArmControllerPlant(spec: "StationSpec | None" = None) -> MultibodyPlant:
+    """A finalized continuous MultibodyPlant holding only the arm (no SceneGraph), with the
+    station's base pose, home posture and fence from ``spec`` (None: the
+    :mod:`~rearrange_drake.robot.arm_model` defaults), for the controller's IK and FK."""
     plant = MultibodyPlant(0.0)
-    am.AddArm(plant, scenario=scenario, **arm_kwargs)
+    if spec is None:
+        am.AddArm(plant)
+    else:
+        am.AddArm(plant, base_xyz_m=spec.arm_base_xyz_m, base_yaw_rad=spec.arm_base_yaw_rad,
+                  home_positions_rad=spec.home_positions_rad, fence_width_m=spec.fence_width_m,
+                  fence_thickness_m=spec.fence_thickness_m, fence_height_m=spec.fence_height_m,
+                  tool_length_m=spec.tool_length_m)
     plant.Finalize()
     return plant
 
 
-@dataclass
-class _Trajectory:
-    """Joint-space knots (times (N,), q (N, 7)) and named phases [(name, t0, t1)]."""
-
-    t: np.ndarray
-    q: np.ndarray
-    phases: list = field(default_factory=list)
-
-    def value(self, time: float) -> np.ndarray:
-        if time <= self.t[0]:
-            return self.q[0].copy()
-        if time >= self.t[-1]:
-            return self.q[-1].copy()
-        i = int(np.searchsorted(self.t, time, side="right")) - 1
-        s = (time - self.t[i]) / max(self.t[i + 1] - self.t[i], 1e-12)
-        return (1 - s) * self.q[i] + s * self.q[i + 1]
-
-    def phase(self, time: float) -> str:
-        for name, t0, t1 in self.phases:
-            if t0 <= time < t1:
-                return name
-        return "end" if time >= self.t[-1] else ""
-
-    def phase_interval(self, name: str) -> tuple[float, float] | None:
-        for n, t0, t1 in self.phases:
-            if n == name:
-                return t0, t1
-        return None
-
-
 @dataclass(frozen=True)
 class _State:
+    """The controller's abstract state: the status, the trajectory being followed (None:
+    holding ``hold_q``), and the push being executed (its possibly backed-off start, distance,
+    retry count, and how it ends: ``final_mode`` done, or aborted with ``final_fault``)."""
+
     status: PushStatus = PushStatus()
-    traj: _Trajectory | None = None
+    traj: PushTrajectory | None = None
     hold_q: tuple = ()
     command: PushCommand | None = None
     start_xy_m: tuple = ()  # current (possibly backed-off) pusher centre start
@@ -173,45 +171,53 @@ class _State:
     final_detail: str = ""
 
 
-class _PlanError(Exception):
-    def __init__(self, fault: str, detail: str):
-        super().__init__(detail)
-        self.fault, self.detail = fault, detail
-
-
 class PushController(LeafSystem):
     """Executes :class:`PushCommand` s with the arm (see the module docstring).
 
-    Input ports: ``push_command`` (abstract PushCommand; unconnected = none),
-    ``iiwa.position_measured`` (7, rad), ``contact_results`` (abstract ContactResults,
-    optional). Output ports: ``iiwa.position`` (7, rad, commanded), ``status`` (abstract
-    PushStatus). ``controller_plant`` is an arm-only plant
-    (:func:`MakeArmControllerPlant`) at the station's base pose; ``fence_geometry_ids`` the
-    station's fence GeometryIds, used with ``contact_results`` to detect fence contact.
+    .. pydrake_system::
+
+        name: PushController
+        input_ports:
+        - push_command
+        - position_measured
+        - contact_results
+        output_ports:
+        - position
+        - push_status
+
+    Inputs: ``push_command`` (abstract PushCommand; unconnected: none), ``position_measured``
+    (7, rad; unconnected: the home posture), ``contact_results`` (abstract ContactResults,
+    optional). Outputs: ``position`` (7, rad, commanded; depends on the state and the time
+    only, so there is no direct feedthrough), ``push_status`` (abstract PushStatus).
+    ``controller_plant`` is an arm-only plant (:func:`MakeArmControllerPlant`) at the
+    station's base pose; ``fence_geometry_ids`` the station's fence GeometryIds, used with
+    ``contact_results`` to detect fence contact. The state is updated every
+    ``params.control_period_s``.
     """
 
     def __init__(self, controller_plant: MultibodyPlant, params: PushControllerParams | None = None,
                  *, fence_geometry_ids: Sequence[Any] = ()):
         super().__init__()
         self.params = params or PushControllerParams()
-        self._plant = controller_plant
-        self._ctx = controller_plant.CreateDefaultContext()
-        self._tip = controller_plant.GetFrameByName(am.PUSHER_TIP_FRAME)
+        self.planner = PushMotionPlanner(controller_plant, self.params)
         self._nq = controller_plant.num_positions()
-        self._vlim = np.asarray(controller_plant.GetVelocityUpperLimits(), float)
         self._fence_ids = set(fence_geometry_ids)
         self._home = np.asarray(self.params.home_positions_rad, float)
         self._cmd_port = self.DeclareAbstractInputPort("push_command", AbstractValue.Make(NO_COMMAND))
-        self._q_port = self.DeclareVectorInputPort("iiwa.position_measured", self._nq)
-        from pydrake.multibody.plant import ContactResults
-        self._contact_port = self.DeclareAbstractInputPort(
-            "contact_results", AbstractValue.Make(ContactResults()))
+        self._q_port = self.DeclareVectorInputPort("position_measured", self._nq)
+        self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(_State()))
-        self.DeclareVectorOutputPort("iiwa.position", self._nq, self._calc_position)
-        self.DeclareAbstractOutputPort("status", lambda: AbstractValue.Make(PushStatus()),
-                                       self._calc_status)
+        state_ticket = self.abstract_state_ticket(self._state_index)
+        self.DeclareVectorOutputPort("position", self._nq, self._calc_position,
+                                     prerequisites_of_calc={self.time_ticket(), state_ticket})
+        self.DeclareAbstractOutputPort("push_status", lambda: AbstractValue.Make(PushStatus()),
+                                       self._calc_status, prerequisites_of_calc={state_ticket})
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.params.control_period_s, 0.0, self._update)
+
+    def tip_pose(self, q: np.ndarray):
+        """pusher_tip pose in the world for joint positions ``q`` (a RigidTransform)."""
+        return self.planner.tip_pose(q)
 
     # ------------------------------------------------------------------ ports
     def _measured_q(self, context) -> np.ndarray:
@@ -227,171 +233,10 @@ class PushController(LeafSystem):
 
     def _calc_position(self, context, output: BasicVector):
         s: _State = context.get_abstract_state(self._state_index).get_value()
-        if s.traj is not None:
-            q = s.traj.value(context.get_time())
-        elif s.hold_q:
-            q = np.asarray(s.hold_q)
-        else:
-            q = self._home
-        output.SetFromVector(q)
+        output.SetFromVector(self._current_command_q(s, context.get_time()))
 
     def _calc_status(self, context, output):
         output.set_value(context.get_abstract_state(self._state_index).get_value().status)
-
-    # ------------------------------------------------------------------ kinematics
-    def tip_pose(self, q: np.ndarray):
-        """pusher_tip pose in the world for joint positions ``q`` (a RigidTransform)."""
-        self._plant.SetPositions(self._ctx, q)
-        return self._tip.CalcPoseInWorld(self._ctx)
-
-    def _ik(self, xyz, yaw, seed, what: str) -> np.ndarray:
-        q = am.SolvePusherIK(self._plant, xyz, yaw, q_nominal=self._home, q_seed=seed, context=self._ctx)
-        if q is None:
-            raise _PlanError("unreachable", f"no IK solution for the {what} "
-                             f"(tip at x={xyz[0]:.3f} y={xyz[1]:.3f} z={xyz[2]:.3f} m, "
-                             f"yaw {math.degrees(yaw):.0f} deg)")
-        return q
-
-    # ------------------------------------------------------------------ trajectory pieces
-    def _joint_move(self, q0, q1, min_duration_s: float = 0.0, samples: int = 12):
-        """Smooth (3s^2 - 2s^3) joint-space move: (durations (k,), knots (k, 7)) after q0."""
-        q0, q1 = np.asarray(q0), np.asarray(q1)
-        frac = self.params.joint_speed_fraction
-        T = max(1.5 * float(np.max(np.abs(q1 - q0) / (frac * self._vlim))), min_duration_s, 0.05)
-        tau = np.linspace(0, 1, samples + 1)[1:]
-        s = 3 * tau ** 2 - 2 * tau ** 3
-        return T * tau, q0 + s[:, None] * (q1 - q0)
-
-    def _transit(self, q0, q1, speed: float):
-        """Joint-space transit with duration from joint-speed and Cartesian-speed limits;
-        adds a via point above the path if a sample would dip below the safe height."""
-        p0, p1 = self.tip_pose(q0).translation(), self.tip_pose(q1).translation()
-        dist = float(np.linalg.norm(p1 - p0))
-        dt, knots = self._joint_move(q0, q1, 1.5 * dist / speed)
-        floor = min(p0[2], p1[2], self.params.safe_height_m) - 0.01
-        zs = [self.tip_pose(q).translation()[2] for q in knots]
-        if min(zs) >= floor:
-            return dt, knots
-        mid = 0.5 * (p0 + p1)
-        mid[2] = max(p0[2], p1[2]) + 0.05
-        yaw = _yaw(self.tip_pose(q1))
-        qv = self._ik(mid, yaw, q1, "transit via point")
-        dt_a, k_a = self._joint_move(q0, qv, 0.75 * dist / speed)
-        dt_b, k_b = self._joint_move(qv, q1, 0.75 * dist / speed)
-        return np.concatenate([dt_a, dt_a[-1] + dt_b]), np.vstack([k_a, k_b])
-
-    def _line(self, q_start, p0, p1, yaw, speed: float, what: str):
-        """Straight tip line p0 -> p1 at constant yaw: IK knots every knot_spacing_m, timed
-        by a trapezoidal speed profile (accel_m_per_s2, cruise ``speed``)."""
-        L = float(np.linalg.norm(np.asarray(p1) - np.asarray(p0)))
-        n = max(1, int(math.ceil(L / self.params.knot_spacing_m)))
-        a = self.params.accel_m_per_s2
-        d_acc = min(speed ** 2 / (2 * a), L / 2)
-        v_peak = math.sqrt(2 * a * d_acc)
-        t_acc = v_peak / a
-        t_total = 2 * t_acc + (L - 2 * d_acc) / v_peak if v_peak > 0 else 0.0
-
-        def time_at(s):
-            if s <= d_acc:
-                return math.sqrt(2 * s / a)
-            if s <= L - d_acc:
-                return t_acc + (s - d_acc) / v_peak
-            return t_total - math.sqrt(max(2 * (L - s) / a, 0.0))
-
-        q, ts, qs = np.asarray(q_start), [], []
-        for k in range(1, n + 1):
-            s = L * k / n
-            p = np.asarray(p0) + (np.asarray(p1) - np.asarray(p0)) * (s / L)
-            q = self._ik(p, yaw, q, what)
-            ts.append(time_at(s))
-            qs.append(q)
-        return np.asarray(ts), np.asarray(qs)
-
-    # ------------------------------------------------------------------ planning
-    def _check_table(self, start, direction, distance):
-        b = self.params.table_xy_bounds_m
-        if b is None:
-            return
-        d = np.asarray(direction)
-        nrm = np.array([-d[1], d[0]])
-        hw, ht = self.params.fence_width_m / 2, self.params.fence_thickness_m / 2
-        for c in (np.asarray(start), np.asarray(start) + distance * d):
-            for sa in (-1, 1):
-                for sb in (-1, 1):
-                    x, y = c + sa * ht * d + sb * hw * nrm
-                    if not (b[0] <= x <= b[1] and b[2] <= y <= b[3]):
-                        raise _PlanError("off_table", f"the fence would leave the table at "
-                                         f"x={x:.3f} y={y:.3f} m (table x {b[0]:.3f}..{b[1]:.3f}, "
-                                         f"y {b[2]:.3f}..{b[3]:.3f} m)")
-
-    def _plan(self, t0: float, q_now, start, direction, distance) -> _Trajectory:
-        """Trajectory from q_now at t0: to above the pre-push pose, descend, dwell, push,
-        settle (dwell), lift, [home]. Raises _PlanError.
-
-        The fence is symmetric, so either of its faces can push: the controller takes the
-        one (pusher_tip yaw = push yaw, or push yaw + pi with the tip frame on the far face)
-        whose pre-push posture is nearer the current one in joint time, which halves the
-        worst joint 7 swing."""
-        p = self.params
-        d = np.asarray(direction, float)
-        yaw = math.atan2(d[1], d[0])
-        face0 = np.asarray(start, float) + p.fence_thickness_m / 2 * d
-        best = None
-        for flip in (False, True):
-            tip0 = face0 - (p.fence_thickness_m * d if flip else 0.0)
-            above = np.array([tip0[0], tip0[1], p.safe_height_m])
-            y = yaw + (math.pi if flip else 0.0)
-            try:
-                qa = self._ik(above, y, q_now, "pre-push pose at safe height")
-            except _PlanError as e:
-                err = e
-                continue
-            cost = float(np.max(np.abs(qa - q_now) / self._vlim))
-            if best is None or cost < best[0]:
-                best = (cost, tip0, y, qa)
-        if best is None:
-            raise err
-        _, tip0, yaw, q_above = best
-        tip1 = tip0 + distance * d
-        above = np.array([tip0[0], tip0[1], p.safe_height_m])
-        down = np.array([tip0[0], tip0[1], p.push_height_m])
-        end = np.array([tip1[0], tip1[1], p.push_height_m])
-        end_up = np.array([tip1[0], tip1[1], p.safe_height_m])
-        q_down = self._ik(down, yaw, q_above, "pre-push pose at push height")
-        dt_push, q_push = self._line(q_down, down, end, yaw, p.speed_m_per_s, "push")
-        q_end = q_push[-1]
-        dt_lift, q_lift = self._line(q_end, end, end_up, yaw, p.descent_speed_m_per_s, "lift")
-        q_up = q_lift[-1]
-        pieces = []  # (name, durations, knots)
-        pieces.append(("approach",) + self._transit(q_now, q_above, p.transit_speed_m_per_s))
-        dt_desc, q_desc = self._line(q_above, above, down, yaw, p.descent_speed_m_per_s, "descent")
-        pieces.append(("descend", dt_desc, q_desc))
-        pieces.append(("dwell", np.array([p.dwell_s]), q_desc[-1:].copy()))
-        pieces.append(("push", dt_push, q_push))
-        pieces.append(("settle", np.array([p.dwell_s]), q_push[-1:].copy()))  # stop before lifting
-        pieces.append(("lift", dt_lift, q_lift))
-        if p.return_home:
-            pieces.append(("home",) + self._transit(q_up, self._home, p.transit_speed_m_per_s))
-        return _assemble(t0, q_now, pieces)
-
-    def _lift_and_home(self, t0: float, q_now, then_home: bool) -> _Trajectory:
-        """Lift straight up to the safe height from q_now, then (optionally) go home."""
-        p = self.params
-        X = self.tip_pose(q_now)
-        pos = X.translation()
-        up = np.array([pos[0], pos[1], max(p.safe_height_m, pos[2])])
-        pieces = []
-        try:
-            dt, q = self._line(q_now, pos, up, _yaw(X), p.descent_speed_m_per_s, "lift")
-            pieces.append(("lift", dt, q))
-            q_up = q[-1]
-        except _PlanError:
-            q_up = np.asarray(q_now)
-        if then_home:
-            pieces.append(("home",) + self._transit(q_up, self._home, p.transit_speed_m_per_s))
-        if not pieces:
-            pieces.append(("hold", np.array([0.05]), np.asarray(q_now)[None, :]))
-        return _assemble(t0, q_now, pieces)
 
     # ------------------------------------------------------------------ events
     def _update(self, context, state):
@@ -399,7 +244,7 @@ class PushController(LeafSystem):
         t = context.get_time()
         try:
             new = self._step(context, s, t)
-        except _PlanError as e:  # safety net: never raise inside the simulation
+        except PushPlanError as e:  # safety net: never raise inside the simulation
             new = self._abort(s, t, e.fault, e.detail)
         except Exception as e:  # noqa: BLE001 - reported in the status instead
             new = self._abort(s, t, "internal", f"{type(e).__name__}: {' '.join(str(e).split())}")
@@ -408,9 +253,11 @@ class PushController(LeafSystem):
         return EventStatus.Succeeded()
 
     def _current_command_q(self, s: _State, t: float) -> np.ndarray:
+        """The commanded joint positions: the trajectory at ``t``, else the held posture,
+        else (before initialization) home."""
         if s.traj is not None:
             return s.traj.value(t)
-        return np.asarray(s.hold_q) if s.hold_q else self._home.copy()
+        return np.asarray(s.hold_q, float) if s.hold_q else self._home.copy()
 
     def _abort(self, s: _State, t: float, fault: str, detail: str) -> _State:
         st = replace(s.status, mode="aborted", fault=fault, detail=detail,
@@ -422,23 +269,22 @@ class PushController(LeafSystem):
         if s.status.mode != "busy":
             if cmd.id < 0 or cmd.id == s.status.last_push_id:
                 return s
-            return self._start(context, s, t, cmd)
+            return self._start(s, t, cmd)
         traj = s.traj
         phase = traj.phase(t)
         if phase in ("descend", "dwell") and s.final_mode == "done" and self._landed(context, s, t):
-            return self._retry(context, s, t)
-        if t >= traj.t[-1]:
-            q_end = traj.q[-1]
+            return self._retry(s, t)
+        if t >= traj.end_time_s:
             if s.final_mode == "done":
                 st = replace(s.status, mode="done", fault="", detail="",
                              pushes_done=s.status.pushes_done + 1, retries=s.attempt)
             else:
                 st = replace(s.status, mode="aborted", fault=s.final_fault, detail=s.final_detail,
                              pushes_aborted=s.status.pushes_aborted + 1, retries=s.attempt)
-            return replace(s, status=st, traj=None, hold_q=tuple(q_end))
+            return replace(s, status=st, traj=None, hold_q=tuple(traj.end_positions_rad))
         return s
 
-    def _start(self, context, s: _State, t: float, cmd: PushCommand) -> _State:
+    def _start(self, s: _State, t: float, cmd: PushCommand) -> _State:
         d = np.asarray(cmd.direction, float)
         n = float(np.hypot(*d))
         base = replace(s, status=replace(s.status, mode="busy", last_push_id=int(cmd.id), fault="",
@@ -450,14 +296,15 @@ class PushController(LeafSystem):
         start = np.asarray(cmd.start_xy_m, float)
         q_now = self._current_command_q(s, t)
         try:
-            self._check_table(start, d, cmd.distance_m)
-            traj = self._plan(t, q_now, start, d, cmd.distance_m)
-        except _PlanError as e:
+            self.planner.check_table(start, d, cmd.distance_m)
+            traj = self.planner.plan_push(t, q_now, start, d, cmd.distance_m)
+        except PushPlanError as e:
             return self._abort(base, t, e.fault, e.detail)
         return replace(base, traj=traj, start_xy_m=tuple(start), distance_m=float(cmd.distance_m))
 
     def _landed(self, context, s: _State, t: float) -> bool:
-        """The fence is held up during the descent: contact (if known) or tracking error."""
+        """The fence is held up during the descent: a mostly vertical fence contact (if
+        contact results and fence ids are known) or the height tracking error."""
         if self._fence_ids and self._contact_port.HasValue(context):
             cr = self._contact_port.Eval(context)
             for i in range(cr.num_hydroelastic_contacts()):
@@ -480,55 +327,24 @@ class PushController(LeafSystem):
         z_cmd = self.tip_pose(s.traj.value(t)).translation()[2]
         return z_meas - z_cmd > self.params.landing_threshold_m
 
-    def _retry(self, context, s: _State, t: float) -> _State:
+    def _retry(self, s: _State, t: float) -> _State:
+        """After a landing: back off and push again, or, after ``max_retries`` back-offs or if
+        the backed-off push cannot be planned, lift, go home and end the push aborted."""
         p = self.params
         q_now = s.traj.value(t)
         if s.attempt >= p.max_retries:
-            traj = self._lift_and_home(t, q_now, p.return_home)
+            traj = self.planner.plan_lift_and_home(t, q_now, p.return_home)
             return replace(s, traj=traj, attempt=s.attempt, final_mode="aborted",
                            final_fault="fence_on_block",
                            final_detail=f"the fence landed on a block {s.attempt + 1} times "
                                         f"(after {s.attempt} back-offs of {p.back_off_m * 1e3:.0f} mm)")
         d = np.asarray(s.command.direction, float)
         d = d / np.hypot(*d)
-        start = np.asarray(s.start_xy_m) - p.back_off_m * d
-        distance = s.distance_m + p.back_off_m
         try:
-            self._check_table(start, d, distance)
-            lift = self._lift_and_home(t, q_now, False)
-            t_up = lift.t[-1]
-            again = self._plan(t_up, lift.q[-1], start, d, distance)
-        except _PlanError as e:
-            traj = self._lift_and_home(t, q_now, p.return_home)
+            start, distance, traj = self.planner.plan_back_off_retry(t, q_now, s.start_xy_m, d, s.distance_m)
+        except PushPlanError as e:
+            traj = self.planner.plan_lift_and_home(t, q_now, p.return_home)
             return replace(s, traj=traj, final_mode="aborted", final_fault=e.fault, final_detail=e.detail,
                            attempt=s.attempt + 1)
-        traj = _concat(lift, again)
         return replace(s, traj=traj, start_xy_m=tuple(start), distance_m=distance, attempt=s.attempt + 1,
                        status=replace(s.status, retries=s.attempt + 1))
-
-
-def _yaw(X) -> float:
-    R = X.rotation().matrix()
-    return math.atan2(R[1, 0], R[0, 0])
-
-
-def _assemble(t0: float, q0, pieces) -> _Trajectory:
-    ts, qs, phases = [t0], [np.asarray(q0, float)], []
-    t = t0
-    for name, dts, knots in pieces:
-        start = t
-        for dt, q in zip(dts, knots):
-            ts.append(start + float(dt))
-            qs.append(np.asarray(q, float))
-        t = ts[-1]
-        phases.append((name, start, t))
-    tt, qq = np.asarray(ts), np.asarray(qs)
-    # enforce strictly increasing times
-    keep = np.concatenate([[True], np.diff(tt) > 1e-9])
-    return _Trajectory(tt[keep], qq[keep], phases)
-
-
-def _concat(a: _Trajectory, b: _Trajectory) -> _Trajectory:
-    keep = b.t > a.t[-1] + 1e-9
-    return _Trajectory(np.concatenate([a.t, b.t[keep]]), np.vstack([a.q, b.q[keep]]),
-                       a.phases + b.phases)

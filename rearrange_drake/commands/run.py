@@ -1,0 +1,208 @@
+"""``rearrange run SCENARIO``: the closed loop in the simulated station.
+
+The planner system plans from the estimated block poses (AprilTags seen by the scenario's
+cameras by default), sends one push at a time to the arm's PushController, and after each push
+follows, repairs or replans (see :mod:`rearrange_drake.core.planning.replanning`). A live line
+shows simulated time, pushes, objects at goal, replans and the real-time rate. ``--out`` writes
+the run log (JSON, atomically, after every push, so an interrupted run keeps what was done).
+Exit code 0 solved, 1 not solved within the caps, 2 bad input, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from ..core.errors import InputError
+from ..core.planning import ALGORITHMS
+from ..robot.scenario import ESTIMATORS
+
+
+def register(subparsers) -> None:
+    from .options import int_at_least, output_path, positive_seconds
+
+    p = subparsers.add_parser(
+        "run", help="rearrange the blocks closed loop with the simulated robot",
+        description="Close the loop in the simulated Drake station: estimate the block poses, plan pushes on "
+                    "the planar surrogate (ILS by default), execute them one at a time with the arm, re-estimate, "
+                    "and follow, repair or replan until every block is at its goal. SCENARIO is a scenario "
+                    "(shipped name such as smoke, sorting-32, word-icra, or a scenario YAML file) or a problem "
+                    "(library name or problem file, in the default scenario). Exit code 0 when solved, 1 when "
+                    "not solved within the caps, 2 for bad input, 130 when interrupted.")
+    p.add_argument("target", metavar="SCENARIO", help="scenario name/file or problem name/file")
+    p.add_argument("--estimator", choices=ESTIMATORS, default="apriltag",
+                   help="block poses from AprilTags in the cameras' images (default) or the simulator's ground truth")
+    p.add_argument("--algorithm", choices=ALGORITHMS, default=None,
+                   help="planner (default: the scenario's closed_loop.algorithm, ils)")
+    p.add_argument("--seed", type=int_at_least(0), default=None, metavar="N",
+                   help="seed of the initial state and of the planner (default: the scenario's seed)")
+    p.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view (prints its URL)")
+    p.add_argument("--record", type=output_path, metavar="OUT.html",
+                   help="write a self-contained HTML replay of the run (Meshcat recording)")
+    p.add_argument("--max-sim-s", type=positive_seconds, default=None, metavar="S",
+                   help="cap on simulated seconds (default: the scenario's closed_loop.max_sim_time_s, 1800)")
+    p.add_argument("--replan-time", type=positive_seconds, default=None, metavar="S",
+                   help="planning budget of each replan in wall seconds (default: the scenario's, 3)")
+    p.add_argument("--max-iterations", type=int_at_least(1), default=None, metavar="N",
+                   help="cap each plan at N policy steps (with generous budgets: repeatable for a seed)")
+    p.add_argument("--realtime-rate", type=float, default=None, metavar="R",
+                   help="target real-time rate (0: as fast as possible; default the scenario's simulator_config)")
+    p.add_argument("--out", type=output_path, metavar="RUN.json", help="write the run log as JSON (after every push)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress line; only the summary")
+    p.set_defaults(func=cmd_run)
+
+
+def configure(scenario, args):
+    """Apply the command-line overrides to ``scenario`` (in place)."""
+    if args.seed is not None:
+        scenario.seed = int(args.seed)
+    scenario.estimator = args.estimator
+    if args.estimator == "apriltag" and not scenario.cameras:
+        raise InputError(scenario.source or "<scenario>", "cameras",
+                         "the apriltag estimator needs at least one camera (or use --estimator ground_truth)")
+    loop = scenario.closed_loop
+    if args.algorithm is not None:
+        loop.algorithm = args.algorithm
+    if args.max_sim_s is not None:
+        loop.max_sim_time_s = float(args.max_sim_s)
+    if args.replan_time is not None:
+        loop.replan_time_s = float(args.replan_time)
+    if args.max_iterations is not None:
+        loop.max_iterations = int(args.max_iterations)
+    if args.realtime_rate is not None:
+        if not (math.isfinite(args.realtime_rate) and args.realtime_rate >= 0):
+            raise InputError("", "--realtime-rate", f"must be >= 0, got {args.realtime_rate}")
+        scenario.simulator_config.target_realtime_rate = float(args.realtime_rate)
+
+
+class ProgressLine:
+    """The live line on a terminal (redrawn at most 4 times a second), or a line per push elsewhere."""
+
+    def __init__(self, stream, *, enabled: bool):
+        self.stream = stream
+        self.enabled = enabled
+        self.tty = stream.isatty()
+        self.last = 0.0
+        self.pushes = -1
+
+    def __call__(self, st, sim_s: float, wall_s: float) -> None:
+        if not self.enabled:
+            return
+        line = (f"sim {sim_s:7.1f} s | {st.mode:<9} | pushes {st.pushes_sent} ({st.pushes_aborted} aborted) | "
+                f"at goal {st.objects_at_goal}/{st.num_objects} | replans {st.replans} | "
+                f"{sim_s / max(wall_s, 1e-9):.2f}x real time")
+        if self.tty:
+            now = time.perf_counter()
+            if now - self.last >= 0.25 or st.finished:
+                self.last = now
+                print("\r" + line, end="", file=self.stream, flush=True)
+        elif st.pushes_sent != self.pushes or st.finished:
+            self.pushes = st.pushes_sent
+            print(line, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            print(file=self.stream, flush=True)
+
+
+def execute(args, scenario, *, plan=None, spec=None, header: dict) -> tuple[int, dict]:
+    """Build the diagram for ``scenario`` (closed loop, or ``plan`` replayed), run it with the
+    command's options, write ``--out`` / ``--record``, print the summary; returns (exit code, log)."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from ..core.files import write_bytes_atomic, write_json_atomic
+    from ..robot.diagram import MakeRearrangementDiagram
+    from ..robot.execution import AddGoalMarkers, SimulateRearrangement, run_report
+    from ..robot.station_spec import ResolveStationSpec
+    from .targets import open_meshcat
+
+    for opt, path in (("--out", args.out), ("--record", args.record)):
+        if path is not None:
+            from .options import check_writable
+
+            check_writable(path, opt)
+    spec = spec if spec is not None else ResolveStationSpec(scenario)
+    meshcat = open_meshcat("--meshcat" if args.meshcat else "--record", args.quiet) \
+        if (args.meshcat or args.record is not None) else None
+    diagram = MakeRearrangementDiagram(scenario, meshcat=meshcat, plan=plan, spec=spec)
+    planner = diagram.GetSubsystemByName("planner")
+    if hasattr(planner, "warmup"):
+        compile_s = planner.warmup()
+        if not args.quiet:
+            print(f"surrogate kernels {'compiled' if compile_s > 5 else 'loaded'} in {compile_s:.2f} s",
+                  file=sys.stderr, flush=True)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    viz = None
+    if meshcat is not None:
+        AddGoalMarkers(meshcat, spec.task, spec.meters_per_unit)
+        viz = diagram.GetSubsystemByName("meshcat_visualizer")
+        if args.record is not None:
+            viz.StartRecording(bool(args.meshcat))
+
+    def write(outcome_like):
+        if args.out is not None:
+            write_json_atomic(run_report(spec, outcome_like, header=header), args.out)
+
+    from ..robot.execution import RunOutcome
+
+    wall0 = time.perf_counter()
+
+    def on_push(loop):
+        write(RunOutcome(loop.status, loop, None, simulator.get_context().get_time(), time.perf_counter() - wall0))
+
+    progress = ProgressLine(sys.stderr, enabled=not args.quiet)
+    try:
+        outcome = SimulateRearrangement(diagram, simulator, max_sim_s=scenario.closed_loop.max_sim_time_s + 1.0,
+                                        on_push=on_push, on_progress=progress)
+    finally:
+        progress.close()
+    log = run_report(spec, outcome, header=header)
+    if args.out is not None:
+        write_json_atomic(log, args.out)
+    if viz is not None and args.record is not None:
+        viz.StopRecording()
+        viz.PublishRecording()
+        write_bytes_atomic(meshcat.StaticHtml().encode("utf-8"), args.record)
+        if not args.quiet:
+            print(f"wrote {args.record}", file=sys.stderr, flush=True)
+    _print_summary(log, spec)
+    if outcome.interrupted:
+        return 130, log
+    return (0 if log["solved"] else 1), log
+
+
+def _print_summary(log: dict, spec) -> None:
+    pe = log.get("goal_position_error_mm", {}) or {}
+    ye = log.get("goal_yaw_error_deg", {}) or {}
+    err = (f"; final error vs goal mean {pe['mean']:.1f} mm, max {pe['max']:.1f} mm"
+           if pe.get("mean") is not None else "")
+    if ye.get("mean") is not None:
+        err += f", yaw mean {ye['mean']:.1f} deg"
+    reason = f" ({log['reason']})" if log.get("reason") else ""
+    print(f"{'solved' if log['solved'] else 'NOT solved'}{reason}: {spec.problem.name} seed {log.get('seed')}, "
+          f"{log.get('final_objects_at_goal', log['objects_at_goal'])}/{log['num_objects']} objects at goal, "
+          f"{log['pushes_sent']} pushes ({log['pushes_aborted']} aborted), {log['replans']} replans, "
+          f"{log['repairs']} repairs{err}; {log['sim_time_s']:.1f} s simulated in {log['wall_time_s']:.1f} s",
+          flush=True)
+
+
+def cmd_run(args) -> int:
+    from .targets import load_target
+
+    scenario = load_target(args.target)
+    configure(scenario, args)
+    header = {"format": "rearrange-run", "version": 1, "command": "run", "target": args.target,
+              "scenario": scenario.source or "<default scenario>", "problem": None,
+              "estimator": scenario.estimator, "algorithm": scenario.closed_loop.algorithm, "seed": scenario.seed}
+    from ..robot.station_spec import ResolveStationSpec
+
+    spec = ResolveStationSpec(scenario)
+    header["problem"] = spec.problem.name
+    header["problem_file"] = str(spec.problem.source)
+    code, _ = execute(args, scenario, spec=spec, header=header)
+    return code
+
+
+__all__ = ["cmd_run", "configure", "execute", "register"]

@@ -1,0 +1,277 @@
+"""Closed-loop replanning: follow a plan while the world agrees with it, repair or replan when not.
+
+The robot executes one push at a time and observes the blocks after each. :class:`Replanner`
+decides, at every push boundary, what to send next:
+
+1. **follow**: the observed state is within ``deviation`` (position, problem units) and
+   ``deviation_rad`` (yaw, modulo each block's symmetry) of the state the surrogate predicted
+   after the push just executed: send the plan's next push unchanged.
+2. **repair**: the state diverged. Re-simulate the rest of the plan from the observed state
+   (greedy pushes re-steered to their cost minimum, pushes that became invalid dropped). If the
+   repaired plan still reaches TERMINAL, follow it.
+3. **replan**: otherwise run the planner (ILS by default) from the observed state with a short
+   budget, warm-started from the repaired plan's prefix that lowers the cost most (ILS goes on
+   from its end, so a repair that no longer finishes the job is extended, not thrown away).
+
+An aborted push (the arm could not reach it, the fence landed on a block) is recorded as
+*forbidden* from the observed state: no plan sent from a state within the deviation of that one
+starts with the same push again. When replanning finds nothing that lowers the cost,
+``max_stalled_replans`` times in a row, the loop gives up with a reason that names the blocks
+not at goal instead of spending its budget over and over.
+
+Goals are resolved once, in the task; observed states are planned from as they are (blocks a
+fraction of a unit into each other, or past the region the planner would keep them in, are
+normal observations, not errors). Everything is in the problem's units; random choices come
+from generators seeded with ``seed`` and the replan count.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..goals import Goals
+from ..problem import Task
+from .actions import Push
+from .forbidden import Forbidden, pose_errors
+from .planner import Planner
+from .policy import PlanStep
+
+DECISIONS = ("follow", "repair", "replan", "solved", "failed")
+
+
+@dataclass(frozen=True)
+class ReplanSettings:
+    """How the closed loop plans (problem units; times in wall seconds of planning).
+
+    - ``algorithm``: ``ils`` or ``egreedy`` (the problem's parameters for either).
+    - ``deviation`` / ``deviation_rad``: the largest position / yaw error of any block against
+      the prediction for which the plan is still followed. ``inf`` replans after every push.
+    - ``repair``: try re-simulating the rest of the plan before replanning.
+    - ``first_plan_time_s``: budget of the first plan (None: the problem's time limit);
+      ``replan_time_s``: budget of each later replan; ``max_iterations``: a cap on policy
+      steps per plan instead (None: no cap); with it, and budgets that do not end the search
+      first, the loop is deterministic for a seed.
+    - ``max_stalled_replans``: consecutive replans that find no cost-lowering push before the
+      loop fails.
+    - ``block_margin``: pushes must keep blocks this far inside the planner's block region
+      (a safety margin against the model's per-push error).
+    - ``pusher_bounds``: (xmin, xmax, ymin, ymax) where the pusher may go (None: the workspace);
+      a robot can use the table beyond the workspace to bring back blocks pushed past its edge.
+    """
+
+    algorithm: str = "ils"
+    deviation: float = 2.0
+    deviation_rad: float = 0.2
+    repair: bool = True
+    first_plan_time_s: float | None = None
+    replan_time_s: float = 3.0
+    max_iterations: int | None = None
+    max_stalled_replans: int = 3
+    block_margin: float = 0.0
+    pusher_bounds: tuple[float, float, float, float] | None = None
+    engine: str = "quasistatic"
+
+    def __post_init__(self):
+        for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v >= 0 and not math.isnan(v)):
+                raise ValueError(f"{name} must be >= 0, got {v!r}")
+        if self.max_stalled_replans < 1:
+            raise ValueError(f"max_stalled_replans must be >= 1, got {self.max_stalled_replans}")
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What to do at a push boundary.
+
+    ``kind``: follow | repair | replan (``step`` is the push to send, with the surrogate's
+    predicted state after it), solved, or failed (``reason`` says why). ``plan`` holds the
+    pushes after ``step`` (the rest of the current plan). ``planning_wall_s``: time spent
+    deciding; ``deviation`` / ``deviation_rad``: the observed error against the last prediction
+    (NaN when there was none).
+    """
+
+    kind: str
+    step: PlanStep | None = None
+    plan: tuple[PlanStep, ...] = ()
+    reason: str = ""
+    planning_wall_s: float = 0.0
+    deviation: float = math.nan
+    deviation_rad: float = math.nan
+    stalled: int = 0
+    forbidden: tuple[Forbidden, ...] = ()
+    replans: int = 0
+    repairs: int = 0
+
+
+@dataclass(frozen=True)
+class LoopMemory:
+    """What the replanner carries from one boundary to the next (immutable, so that it can
+    live in a simulator's state): the rest of the plan, the push just sent, forbidden pushes,
+    the count of consecutive stalled replans, and the replan / repair counters."""
+
+    plan: tuple[PlanStep, ...] = ()
+    sent: PlanStep | None = None
+    forbidden: tuple[Forbidden, ...] = ()
+    stalled: int = 0
+    replans: int = 0
+    repairs: int = 0
+    planned_once: bool = False
+
+
+class Replanner:
+    """Decides the next push from observed states (see the module docstring).
+
+    ``task``: the problem with its goals resolved once for the whole run; ``settings``:
+    :class:`ReplanSettings`; ``seed``: seeds every plan (plan k uses ``[seed, k]``).
+    Stateless between calls apart from caches: what must persist is in :class:`LoopMemory`,
+    passed in and returned.
+    """
+
+    def __init__(self, task: Task, settings: ReplanSettings | None = None, *, seed: int = 0):
+        self.task = task
+        self.settings = settings or ReplanSettings()
+        self.seed = int(seed)
+        s = self.settings
+        self.planner = Planner(task, algorithm=s.algorithm, engine=s.engine,
+                               pusher_bounds=s.pusher_bounds, block_margin=s.block_margin)
+        self.goals: Goals = self.planner.engine.goals
+
+    def warmup(self) -> float:
+        """Load the surrogate's kernels (seconds)."""
+        return self.planner.warmup()
+
+    # ------------------------------------------------------------------ decisions
+    def start(self, observed: np.ndarray, memory: LoopMemory = LoopMemory()) -> tuple[Decision, LoopMemory]:
+        """The first decision of a run, from the first observation."""
+        return self._decide(np.asarray(observed, dtype=np.float64), memory, outcome=None)
+
+    def after_push(self, observed: np.ndarray, memory: LoopMemory, *, aborted: bool) -> tuple[Decision, LoopMemory]:
+        """The decision after the push in ``memory.sent`` ended (done, or ``aborted``)."""
+        return self._decide(np.asarray(observed, dtype=np.float64), memory,
+                            outcome="aborted" if aborted else "done")
+
+    def _decide(self, x: np.ndarray, mem: LoopMemory, outcome: str | None) -> tuple[Decision, LoopMemory]:
+        t0 = time.perf_counter()
+        s = self.settings
+        dev = dev_rad = math.nan
+        forbidden = mem.forbidden
+        if outcome == "aborted" and mem.sent is not None:
+            p = mem.sent.push
+            forbidden = forbidden + (Forbidden(x.copy(), (p.start[0], p.start[1]), p.direction,
+                                               s.deviation, s.deviation_rad),)
+        # forget forbidden pushes from states the world has since left
+        forbidden = tuple(f for f in forbidden if f.near(self.task, x))
+        if self.goals.is_terminal(x):
+            d = Decision("solved", planning_wall_s=time.perf_counter() - t0, forbidden=forbidden,
+                         replans=mem.replans, repairs=mem.repairs)
+            return d, replace(mem, plan=(), sent=None, forbidden=forbidden)
+        plan = mem.plan
+        kind = None
+        if outcome == "done" and mem.sent is not None and mem.sent.state is not None:
+            pos, yaw = pose_errors(self.task, x, mem.sent.state)
+            dev, dev_rad = float(pos.max()), float(yaw.max())
+            if dev <= s.deviation and dev_rad <= s.deviation_rad and plan:
+                kind = "follow"
+        if outcome == "aborted":
+            plan = mem.plan  # the rest assumed the aborted push happened: repair or replan it
+        replans, repairs, stalled = mem.replans, mem.repairs, mem.stalled
+        cost_x = self.goals.cost(x)
+        if kind is None and s.repair and plan and mem.planned_once:
+            repaired = self.resimulate(x, plan)
+            if repaired and self.goals.is_terminal(repaired[-1].state):
+                if not self._is_forbidden(x, repaired[0].push, forbidden):
+                    plan, kind = tuple(repaired), "repair"
+                    repairs += 1
+            warm = tuple(_best_prefix(repaired)) if kind is None else ()
+        else:
+            warm = ()
+        if kind is None:
+            replans += 1
+            budget = s.first_plan_time_s if not mem.planned_once else s.replan_time_s
+            result = self.planner.plan(
+                x, rng=np.random.default_rng([self.seed, replans]), time_limit_s=budget,
+                max_iterations=s.max_iterations, warm_start=[st for st in warm if st.cost < cost_x - 1e-12] or None,
+                forbidden=forbidden)
+            steps = tuple(result.steps)
+            if not steps or steps[-1].cost >= cost_x - 1e-12:
+                stalled += 1
+                wall = time.perf_counter() - t0
+                reason = self._stall_reason(x, stalled)
+                if stalled >= s.max_stalled_replans:
+                    d = Decision("failed", reason=reason, planning_wall_s=wall, deviation=dev, deviation_rad=dev_rad,
+                                 stalled=stalled, forbidden=forbidden, replans=replans, repairs=repairs)
+                    return d, replace(mem, plan=(), sent=None, forbidden=forbidden, stalled=stalled,
+                                      replans=replans, repairs=repairs, planned_once=True)
+                # nothing improves: try again at the next boundary with a fresh seed, sending
+                # the least bad push found (or none)
+                if not steps:
+                    return self._decide_again(x, mem, forbidden, stalled, replans, repairs, wall, dev, dev_rad)
+            else:
+                stalled = 0
+            plan, kind = steps, "replan"
+        else:
+            stalled = 0 if kind in ("follow", "repair") and outcome == "done" else stalled
+        step, rest = plan[0], tuple(plan[1:])
+        wall = time.perf_counter() - t0
+        d = Decision(kind, step=step, plan=rest, planning_wall_s=wall, deviation=dev, deviation_rad=dev_rad,
+                     stalled=stalled, forbidden=forbidden, replans=replans, repairs=repairs)
+        return d, LoopMemory(plan=rest, sent=step, forbidden=forbidden, stalled=stalled, replans=replans,
+                             repairs=repairs, planned_once=True)
+
+    def _decide_again(self, x, mem, forbidden, stalled, replans, repairs, wall, dev, dev_rad):
+        """No push at all was found: retry planning immediately (the stall counter bounds it)."""
+        mem2 = replace(mem, plan=(), sent=None, forbidden=forbidden, stalled=stalled, replans=replans,
+                       repairs=repairs, planned_once=True)
+        d, m = self._decide(x, mem2, outcome=None)
+        return replace(d, planning_wall_s=d.planning_wall_s + wall,
+                       deviation=dev if math.isnan(d.deviation) else d.deviation,
+                       deviation_rad=dev_rad if math.isnan(d.deviation_rad) else d.deviation_rad), m
+
+    # ------------------------------------------------------------------ helpers
+    def resimulate(self, x: np.ndarray, steps) -> list[PlanStep]:
+        """The pushes of ``steps`` rolled out again from ``x``: greedy pushes re-steered to the
+        cost minimum along their path, random ones run their executed distance; pushes that
+        became invalid (start in collision, a block carried out) or no longer lower the cost
+        (greedy) are dropped."""
+        engine = self.planner.engine
+        out: list[PlanStep] = []
+        state, cost = x, self.goals.cost(x)
+        for st in steps:
+            p = st.push
+            dist = p.max_distance if p.greedy else st.distance
+            r = engine.push(state, (p.start[0], p.start[1]), p.direction, dist, greedy=p.greedy)
+            if not r.valid or r.distance <= 0.0 or (p.greedy and not r.cost < cost - 1e-12):
+                continue
+            out.append(PlanStep(p, r.distance, r.state, r.cost))
+            state, cost = r.state, r.cost
+            if self.goals.is_terminal(state):
+                break
+        return out
+
+    def _is_forbidden(self, x: np.ndarray, push: Push, forbidden) -> bool:
+        return any(f.matches(self.task, x, push) for f in forbidden)
+
+    def _stall_reason(self, x: np.ndarray, stalled: int) -> str:
+        at_goal, _ = self.goals.status(x)
+        constrained = self.goals.arrays.block_group >= 0
+        missing = [int(i) for i in np.flatnonzero(constrained & ~at_goal)]
+        where = ", ".join(f"{i} at ({x[i, 0]:.1f}, {x[i, 1]:.1f})" for i in missing[:5])
+        more = f" and {len(missing) - 5} more" if len(missing) > 5 else ""
+        return (f"no push found that lowers the cost from the observed state ({stalled} replan"
+                f"{'s' if stalled != 1 else ''} in a row); blocks not at goal: {where}{more}")
+
+
+def _best_prefix(steps) -> list[PlanStep]:
+    """The prefix of ``steps`` that ends at its lowest cost."""
+    if not steps:
+        return []
+    k = int(np.argmin([st.cost for st in steps]))
+    return list(steps[:k + 1])
+
+
+__all__ = ["DECISIONS", "Decision", "LoopMemory", "ReplanSettings", "Replanner"]

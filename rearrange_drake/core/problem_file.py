@@ -1,0 +1,432 @@
+"""Problem files: the YAML reader and validator that makes a :class:`~.problem.Problem`.
+
+:func:`load_problem` takes a file path or a library name (:func:`library_names`);
+:func:`parse_problem` validates a problem given as plain data. Every error is a
+:class:`~rearrange_drake.core.errors.ProblemError` naming the file and the key path, e.g.
+``problems/x.yaml: goals[0].tolerance: must be > 0, got -1``. Validation draws the initial
+state of seed 0 and resolves the goals on it, so that a file that cannot be placed or whose
+goals select no blocks fails at load time, not in the middle of a campaign.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .colors import default_color
+from .data_paths import library_dir
+from .errors import ProblemError
+from .files import read_yaml
+from .goal_groups import resolve_goals
+from .initial_states import check_state, make_initial_state
+from .problem import (KNOWN_LENGTH_UNITS, Block, GoalSpec, InitialSpec, PlannerParams, Problem, Pusher,
+                      SurrogateParams, Units, Workspace, check_planner_value)
+
+
+class _Node:
+    """Typed access to a YAML mapping with key paths for error messages."""
+
+    def __init__(self, data: Any, source: str, path: str):
+        self.data = data
+        self.source = source
+        self.path = path
+
+    def fail(self, key: str, message: str) -> ProblemError:
+        return ProblemError(self.source, self._join(key), message)
+
+    def _join(self, key: str) -> str:
+        if not key:
+            return self.path or "(top level)"
+        if key.startswith("["):
+            return f"{self.path}{key}"
+        return f"{self.path}.{key}" if self.path else key
+
+    def require_mapping(self) -> "_Node":
+        if not isinstance(self.data, dict):
+            raise ProblemError(self.source, self.path or "(top level)",
+                               f"must be a mapping, got {_typename(self.data)}")
+        return self
+
+    def check_keys(self, allowed: set[str], required: set[str] = frozenset()) -> None:
+        self.require_mapping()
+        for k in self.data:
+            if not isinstance(k, str) or k not in allowed:
+                raise self.fail(str(k), f"unknown key (allowed: {', '.join(sorted(allowed))})")
+        for k in sorted(required):
+            if k not in self.data:
+                raise self.fail(k, "missing required key")
+
+    def has(self, key: str) -> bool:
+        return isinstance(self.data, dict) and key in self.data
+
+    def child(self, key: str) -> "_Node":
+        return _Node(self.data.get(key), self.source, self._join(key))
+
+    def items(self) -> list["_Node"]:
+        if not isinstance(self.data, list):
+            raise ProblemError(self.source, self.path, f"must be a list, got {_typename(self.data)}")
+        return [_Node(v, self.source, f"{self.path}[{i}]") for i, v in enumerate(self.data)]
+
+    def number(self, key: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False,
+               lo: float | None = None, hi: float | None = None) -> float:
+        if not self.has(key):
+            if default is ...:
+                raise self.fail(key, "missing required key")
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise self.fail(key, f"must be a finite number, got {v!r}")
+        v = float(v)
+        if positive and v <= 0:
+            raise self.fail(key, f"must be > 0, got {v:g}")
+        if nonneg and v < 0:
+            raise self.fail(key, f"must be >= 0, got {v:g}")
+        if lo is not None and v < lo:
+            raise self.fail(key, f"must be >= {lo:g}, got {v:g}")
+        if hi is not None and v > hi:
+            raise self.fail(key, f"must be <= {hi:g}, got {v:g}")
+        return v
+
+    def integer(self, key: str, default: Any = ..., *, lo: int | None = None) -> int:
+        if not self.has(key):
+            if default is ...:
+                raise self.fail(key, "missing required key")
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.fail(key, f"must be an integer, got {v!r}")
+        if lo is not None and v < lo:
+            raise self.fail(key, f"must be >= {lo}, got {v}")
+        return v
+
+    def string(self, key: str, default: Any = ..., *, choices: tuple[str, ...] | None = None) -> str:
+        if not self.has(key):
+            if default is ...:
+                raise self.fail(key, "missing required key")
+            return default
+        v = self.data[key]
+        if not isinstance(v, str):
+            raise self.fail(key, f"must be a string, got {v!r}")
+        if choices is not None and v not in choices:
+            raise self.fail(key, f"must be one of {', '.join(choices)}, got {v!r}")
+        return v
+
+    def vector(self, key: str, length: int, default: Any = ...) -> tuple[float, ...]:
+        if not self.has(key):
+            if default is ...:
+                raise self.fail(key, "missing required key")
+            return default
+        v = self.data[key]
+        if (not isinstance(v, list) or len(v) != length
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)):
+            raise self.fail(key, f"must be a list of {length} numbers, got {v!r}")
+        return tuple(float(x) for x in v)
+
+
+def _typename(v: Any) -> str:
+    return {dict: "a mapping", list: "a list", str: "a string", type(None): "nothing"}.get(type(v), type(v).__name__)
+
+
+def _pose_array(node: _Node, key: str, rows: int, angle_scale: float) -> np.ndarray:
+    items = node.child(key).items()
+    if rows >= 0 and len(items) != rows:
+        raise node.fail(key, f"must have {rows} poses, got {len(items)}")
+    out = np.zeros((len(items), 3))
+    for i, item in enumerate(items):
+        v = item.data
+        if (not isinstance(v, list) or len(v) not in (2, 3)
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)):
+            raise ProblemError(item.source, item.path, f"must be [x, y] or [x, y, theta], got {v!r}")
+        out[i, :len(v)] = v
+    out[:, 2] *= angle_scale
+    return out
+
+
+# --------------------------------------------------------------------------- loading
+def library_names() -> list[str]:
+    """Names of the problems in the library, sorted."""
+    d = library_dir()
+    return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
+
+
+def resolve_problem_path(name_or_path: str) -> Path:
+    """A file path as given, or the library file of that name."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        if not p.is_file():
+            raise ProblemError(str(p), "", "no such problem file")
+        return p
+    candidate = library_dir() / f"{name_or_path}.yaml"
+    if candidate.is_file():
+        return candidate
+    names = library_names()
+    close = [n for n in names if n.startswith(name_or_path.split("-")[0])][:6]
+    hint = f" (did you mean {', '.join(close)}?)" if close else " (run `rearrange problems` for the list)"
+    raise ProblemError(name_or_path, "", f"no such problem file or library problem{hint}")
+
+
+def load_problem(name_or_path: str) -> Problem:
+    """Load and validate a problem from a file path or a library name."""
+    path = resolve_problem_path(name_or_path)
+    data = read_yaml(path, error=ProblemError)
+    return parse_problem(data, source=str(path), default_name=path.stem)
+
+
+def parse_problem(data: Any, *, source: str = "<problem>", default_name: str = "problem") -> Problem:
+    """Validate a problem given as plain data (the parsed YAML mapping)."""
+    root = _Node(data, source, "")
+    root.check_keys({"name", "description", "units", "workspace", "pusher", "blocks", "initial",
+                     "goals", "planner", "surrogate"},
+                    {"units", "workspace", "pusher", "blocks", "initial", "goals"})
+    name = root.string("name", default_name)
+    description = root.string("description", "")
+
+    # units
+    un = root.child("units")
+    un.check_keys({"length", "meters_per_unit", "angle"}, {"length", "angle"})
+    length = un.string("length")
+    if length in KNOWN_LENGTH_UNITS:
+        mpu = un.number("meters_per_unit", KNOWN_LENGTH_UNITS[length], positive=True)
+        if not math.isclose(mpu, KNOWN_LENGTH_UNITS[length]):
+            raise un.fail("meters_per_unit", f"{length} is {KNOWN_LENGTH_UNITS[length]} m, got {mpu:g}")
+    else:
+        mpu = un.number("meters_per_unit", positive=True)
+    angle = un.string("angle", choices=("deg", "rad"))
+    units = Units(length=length, meters_per_unit=mpu, angle=angle)
+    ascale = math.pi / 180.0 if angle == "deg" else 1.0
+
+    # workspace
+    wn = root.child("workspace")
+    wn.check_keys({"size", "out_of_bounds"}, {"size", "out_of_bounds"})
+    w, h = wn.vector("size", 2)
+    if w <= 0 or h <= 0:
+        raise wn.fail("size", f"must be positive, got [{w:g}, {h:g}]")
+    oob = wn.number("out_of_bounds", nonneg=True)
+    if 2 * oob >= min(w, h):
+        raise wn.fail("out_of_bounds", f"band {oob:g} leaves no inner region in a {w:g} x {h:g} workspace")
+    workspace = Workspace(w, h, oob)
+
+    # pusher
+    pn = root.child("pusher")
+    pn.require_mapping()
+    shape = pn.string("shape", choices=("fence", "square"))
+    if shape == "fence":
+        pn.check_keys({"shape", "length", "thickness"}, {"shape", "length", "thickness"})
+        pusher = Pusher("fence", pn.number("length", positive=True), pn.number("thickness", positive=True))
+    else:
+        pn.check_keys({"shape", "size"}, {"shape", "size"})
+        s = pn.number("size", positive=True)
+        pusher = Pusher("square", s, s)
+    if max(pusher.length, pusher.thickness) >= min(w, h) / 2:
+        raise pn.fail("", "pusher is as large as half the workspace")
+
+    blocks = _parse_blocks(root.child("blocks"), workspace)
+    n = len(blocks)
+    initial = _parse_initial(root.child("initial"), n, ascale, workspace, blocks)
+    goal_specs = _parse_goals(root.child("goals"), blocks, ascale, workspace)
+    planner = _parse_planner(root.child("planner")) if root.has("planner") else PlannerParams()
+    surrogate = _parse_surrogate(root.child("surrogate")) if root.has("surrogate") else SurrogateParams()
+
+    problem = Problem(name=name, source=source, units=units, workspace=workspace, pusher=pusher,
+                      blocks=blocks, initial=initial, goal_specs=goal_specs, planner=planner,
+                      surrogate=surrogate, description=description)
+    if initial.mode == "poses":
+        check_state(problem, initial.poses, key="initial.poses")
+    if initial.mode in ("random", "packed"):
+        # fail at load time, not in the middle of a campaign, when a packing cannot be placed
+        make_initial_state(problem, np.random.default_rng(0))
+    # goal selectors must resolve on some state (e.g. the class exists, rest is non-empty)
+    resolve_goals(problem, _probe_state(problem))
+    return problem
+
+
+def _probe_state(problem: Problem) -> np.ndarray:
+    if problem.initial.mode == "poses":
+        return problem.initial.poses
+    return make_initial_state(problem, np.random.default_rng(0))
+
+
+def _parse_blocks(bn: _Node, ws: Workspace) -> tuple[Block, ...]:
+    bn.check_keys({"size", "symmetry", "classes", "list"})
+    size = bn.vector("size", 2, (4.0, 4.0))
+    if min(size) <= 0:
+        raise bn.fail("size", f"must be positive, got {list(size)}")
+    symmetry = bn.integer("symmetry", 4 if size[0] == size[1] else 2, lo=1)
+    if bn.has("classes") == bn.has("list"):
+        raise bn.fail("", "give exactly one of 'classes' (counts per class) or 'list' (one entry per block)")
+    out: list[Block] = []
+    if bn.has("classes"):
+        for item in bn.child("classes").items():
+            item.check_keys({"name", "color", "count"}, {"name", "count"})
+            cname = item.string("name")
+            color = item.string("color", default_color(cname))
+            count = item.integer("count", lo=1)
+            for _ in range(count):
+                out.append(Block(len(out), cname, color, size, symmetry))
+    else:
+        for i, item in enumerate(bn.child("list").items()):
+            item.check_keys({"id", "class", "color", "size", "symmetry"}, {"class"})
+            bid = item.integer("id", i, lo=0)
+            if bid != i:
+                raise item.fail("id", f"block ids must be 0, 1, 2, ... in order; expected {i}, got {bid}")
+            cname = item.string("class")
+            bsize = item.vector("size", 2, size)
+            if min(bsize) <= 0:
+                raise item.fail("size", f"must be positive, got {list(bsize)}")
+            out.append(Block(i, cname, item.string("color", default_color(cname)), bsize,
+                             item.integer("symmetry", 4 if bsize[0] == bsize[1] else 2, lo=1)))
+    if not out:
+        raise bn.fail("", "no blocks")
+    return tuple(out)
+
+
+def _parse_region(node: _Node, key: str, ws: Workspace) -> tuple[float, float, float, float]:
+    if node.has(key) and node.data[key] == "inner":
+        return ws.inner_bounds
+    r = node.vector(key, 4)
+    xmin, xmax, ymin, ymax = r
+    bx = ws.bounds
+    if not (xmin < xmax and ymin < ymax):
+        raise node.fail(key, f"must be [xmin, xmax, ymin, ymax] with min < max, got {list(r)}")
+    if xmin < bx[0] or xmax > bx[1] or ymin < bx[2] or ymax > bx[3]:
+        raise node.fail(key, f"region {list(r)} is outside the workspace {list(bx)}")
+    return r
+
+
+def _parse_initial(node: _Node, n: int, ascale: float, ws: Workspace, blocks) -> InitialSpec:
+    node.check_keys({"poses", "random", "packed"})
+    modes = [k for k in ("poses", "random", "packed") if node.has(k)]
+    if len(modes) != 1:
+        raise node.fail("", "give exactly one of 'poses', 'random' or 'packed'")
+    mode = modes[0]
+    if mode == "poses":
+        return InitialSpec("poses", poses=_pose_array(node, "poses", n, ascale))
+    sub = node.child(mode)
+    if sub.data is None:
+        sub = _Node({}, sub.source, sub.path)
+    if mode == "random":
+        sub.check_keys({"region", "packing_factor", "max_attempts", "class_regions"})
+        if sub.has("region") and sub.has("packing_factor"):
+            raise sub.fail("", "give 'region' or 'packing_factor', not both")
+        if sub.has("class_regions") and sub.has("packing_factor"):
+            raise sub.fail("", "give 'class_regions' or 'packing_factor', not both")
+        region = _parse_region(sub, "region", ws) if sub.has("region") else ws.inner_bounds
+        pf = sub.number("packing_factor", None, positive=True, hi=1.0) if sub.has("packing_factor") else None
+        class_regions = (_parse_class_regions(sub.child("class_regions"), ws, blocks)
+                         if sub.has("class_regions") else None)
+        return InitialSpec("random", region=region, packing_factor=pf,
+                           max_attempts=sub.integer("max_attempts", 500000, lo=1),
+                           class_regions=class_regions)
+    sub.check_keys({"region", "gap"})
+    region = _parse_region(sub, "region", ws) if sub.has("region") else ws.inner_bounds
+    return InitialSpec("packed", region=region, gap=sub.number("gap", 0.0, nonneg=True))
+
+
+def _parse_class_regions(node: _Node, ws: Workspace, blocks) -> dict[str, tuple[float, float, float, float]]:
+    """``class_regions``: a non-empty mapping of existing class names to regions."""
+    if not isinstance(node.data, dict) or not node.data:
+        raise ProblemError(node.source, node.path,
+                           f"must be a non-empty mapping of class name to [xmin, xmax, ymin, ymax], "
+                           f"got {_typename(node.data)}")
+    classes = {b.cls for b in blocks}
+    out = {}
+    for name in node.data:
+        if not isinstance(name, str) or name not in classes:
+            raise node.fail(str(name), f"no blocks of class {name!r} (classes: {', '.join(sorted(classes))})")
+        out[name] = _parse_region(node, name, ws)
+    return out
+
+
+def _parse_goals(node: _Node, blocks, ascale: float, ws: Workspace) -> tuple[GoalSpec, ...]:
+    classes = {b.cls for b in blocks}
+    out = []
+    items = node.items()
+    if not items:
+        raise node.fail("", "no goals")
+    for item in items:
+        item.check_keys({"blocks", "type", "points", "weights", "tolerance", "capacity"},
+                        {"blocks", "type", "points", "tolerance"})
+        kind = item.string("type", choices=("euclidean", "assignment"))
+        sel = item.child("blocks")
+        if sel.data in ("all", "rest"):
+            selector, value = sel.data, None
+        else:
+            sel.check_keys({"ids", "class", "nearest_to"})
+            if len(sel.data) != 1:
+                raise sel.fail("", "give one of 'ids', 'class', 'nearest_to' (or the word all or rest)")
+            selector = next(iter(sel.data))
+            value = sel.data[selector]
+            if selector == "class":
+                if value not in classes:
+                    raise sel.fail("class", f"no blocks of class {value!r} (classes: {', '.join(sorted(classes))})")
+            elif selector == "ids":
+                if (not isinstance(value, list) or not value
+                        or any(isinstance(i, bool) or not isinstance(i, int) for i in value)):
+                    raise sel.fail("ids", f"must be a non-empty list of block ids, got {value!r}")
+                bad = [i for i in value if not 0 <= i < len(blocks)]
+                if bad:
+                    raise sel.fail("ids", f"no block with id {bad[0]} (ids are 0..{len(blocks) - 1})")
+                if len(set(value)) != len(value):
+                    raise sel.fail("ids", "lists a block twice")
+                value = tuple(value)
+            else:
+                value = sel.vector("nearest_to", 2)
+        points = _pose_array(item, "points", -1, ascale)
+        if len(points) == 0:
+            raise item.fail("points", "no goal points")
+        xmin, xmax, ymin, ymax = ws.bounds
+        for j, p in enumerate(points):
+            if not (xmin <= p[0] <= xmax and ymin <= p[1] <= ymax):
+                raise item.fail(f"points[{j}]", f"goal ({p[0]:g}, {p[1]:g}) is outside the workspace {list(ws.bounds)}")
+        weights = item.vector("weights", 3, (1.0, 1.0, 0.0))
+        if min(weights) < 0 or max(weights) == 0:
+            raise item.fail("weights", f"must be >= 0 and not all zero, got {list(weights)}")
+        tol = item.number("tolerance", positive=True)
+        cap = item.data.get("capacity", "unlimited" if (kind == "euclidean" and len(points) == 1) else 1)
+        if kind == "euclidean":
+            if item.has("capacity"):
+                raise item.fail("capacity", "only for type: assignment")
+            unlimited = len(points) == 1
+        else:
+            if cap == "unlimited":
+                unlimited = True
+            elif isinstance(cap, int) and not isinstance(cap, bool) and cap >= 1:
+                unlimited = False
+                points = np.repeat(points, cap, axis=0)
+            else:
+                raise item.fail("capacity", f"must be a positive integer or 'unlimited', got {cap!r}")
+        out.append(GoalSpec(item.path, selector, value, kind, points, weights, tol, unlimited))
+    return tuple(out)
+
+
+def _parse_planner(node: _Node) -> PlannerParams:
+    """``planner``: any of the :class:`PlannerParams` fields, each checked by
+    :func:`~rearrange_drake.core.problem.check_planner_value`; numbers are stored as floats."""
+    keys = [f.name for f in fields(PlannerParams)]
+    node.check_keys(set(keys))
+    values = {}
+    for key in keys:
+        if not node.has(key):
+            continue
+        value = node.data[key]
+        try:
+            check_planner_value(key, value)
+        except ValueError as exc:
+            raise node.fail(key, str(exc)) from None
+        values[key] = float(value) if isinstance(value, (int, float)) and key != "local_search_steps" else value
+    return PlannerParams(**values)
+
+
+def _parse_surrogate(node: _Node) -> SurrogateParams:
+    node.check_keys({"pusher_friction", "block_friction", "step", "iterations"})
+    d = SurrogateParams()
+    return SurrogateParams(
+        pusher_friction=node.number("pusher_friction", d.pusher_friction, nonneg=True),
+        block_friction=node.number("block_friction", d.block_friction, nonneg=True),
+        step=node.number("step", None, positive=True) if node.has("step") else None,
+        iterations=node.integer("iterations", d.iterations, lo=1),
+    )

@@ -1,0 +1,107 @@
+"""The scenario's ``closed_loop`` section: how the planner system runs the loop (SI units).
+
+Loaded with the rest of the Scenario by Drake's typed YAML loader, e.g.::
+
+    closed_loop:
+      algorithm: ils
+      deviation_m: 0.002
+      replan_time_s: 3.0
+      max_sim_time_s: 1800
+"""
+
+# No ``from __future__ import annotations``: Drake's yaml_load_typed reads field types at run time.
+import dataclasses as dc
+import math
+from typing import Optional
+
+from ..core.planning import ALGORITHMS
+
+
+@dc.dataclass
+class ClosedLoopConfig:
+    """Settings of :class:`~rearrange_drake.robot.systems.rearrangement_planner.RearrangementPlanner`.
+
+    Planning (the problem's own planner parameters are used for the search itself):
+
+    - ``algorithm``: ``ils`` (Iterated Local Search) or ``egreedy`` (the paper's real-robot policy).
+    - ``deviation_m`` / ``deviation_rad``: the plan is followed while every block lands within
+      this distance / yaw of the surrogate's prediction; beyond, the rest of the plan is
+      repaired (``repair``) or replanned.
+    - ``first_plan_time_s``: wall-clock budget of the first plan (None: the problem's time limit);
+      ``replan_time_s``: budget of each replan; ``max_iterations``: a cap on policy steps per plan
+      (None: none), which makes runs repeatable for a seed when the budgets do not end a search first.
+    - ``max_stalled_replans``: replans in a row that find no cost-lowering push before the run fails.
+    - ``block_margin_m``: planned pushes keep blocks this far inside the planner's block region,
+      a margin against the surrogate's per-push error.
+    - ``pusher_margin_m``: the pusher may use the table this far beyond the workspace (within
+      the table), to push back blocks that real physics carried past the workspace edge.
+
+    Execution:
+
+    - ``settle_s``: after a push ends, wait for an estimate at least this much newer before
+      deciding (the blocks come to rest, the cameras see them).
+    - ``max_pushes``, ``max_sim_time_s`` (simulated or robot seconds; the paper capped its real
+      runs at 30 minutes): the run ends, not solved, past either.
+    - ``first_estimate_timeout_s``: a block never seen by then fails the run, naming it.
+    - ``max_unseen_s``: a block seen before but not for this long fails the run (tipped over,
+      lifted or carried out of view); shorter gaps keep its last estimate.
+    - ``period_s``: how often the planner system checks its inputs.
+    """
+
+    algorithm: str = "ils"
+    engine: str = "quasistatic"
+    deviation_m: float = 0.002
+    deviation_rad: float = 0.2
+    repair: bool = True
+    first_plan_time_s: Optional[float] = None
+    replan_time_s: float = 3.0
+    max_iterations: Optional[int] = None
+    max_stalled_replans: int = 3
+    block_margin_m: float = 0.0
+    pusher_margin_m: float = 0.04
+    settle_s: float = 0.2
+    max_pushes: int = 2000
+    max_sim_time_s: float = 1800.0
+    first_estimate_timeout_s: float = 5.0
+    max_unseen_s: float = 30.0
+    period_s: float = 0.05
+
+
+def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
+    """(field, message) for each invalid value of ``config`` (empty when valid)."""
+    out = []
+    if config.algorithm not in ALGORITHMS:
+        out.append(("algorithm", f"must be one of {', '.join(ALGORITHMS)}, got {config.algorithm!r}"))
+    if config.engine not in ("quasistatic", "box2d"):
+        out.append(("engine", f"must be quasistatic or box2d, got {config.engine!r}"))
+
+    def nonneg(name, allow_none=False, positive=False, allow_inf=False):
+        v = getattr(config, name)
+        if v is None and allow_none:
+            return
+        ok = isinstance(v, (int, float)) and not math.isnan(v) and (allow_inf or math.isfinite(v))
+        ok = ok and (v > 0 if positive else v >= 0)
+        if not ok:
+            out.append((name, f"must be {'> 0' if positive else '>= 0'}, got {v!r}"))
+
+    nonneg("deviation_m", allow_inf=True)
+    nonneg("deviation_rad", allow_inf=True)
+    nonneg("first_plan_time_s", allow_none=True, positive=True)
+    nonneg("replan_time_s", positive=True)
+    nonneg("block_margin_m")
+    nonneg("pusher_margin_m")
+    nonneg("settle_s")
+    nonneg("max_sim_time_s", positive=True)
+    nonneg("first_estimate_timeout_s")
+    nonneg("max_unseen_s", positive=True)
+    nonneg("period_s", positive=True)
+    for name in ("max_stalled_replans", "max_pushes"):
+        v = getattr(config, name)
+        if not (isinstance(v, int) and v >= 1):
+            out.append((name, f"must be an integer >= 1, got {v!r}"))
+    if config.max_iterations is not None and not (isinstance(config.max_iterations, int) and config.max_iterations >= 1):
+        out.append(("max_iterations", f"must be an integer >= 1, got {config.max_iterations!r}"))
+    return out
+
+
+__all__ = ["ClosedLoopConfig", "closed_loop_errors"]

@@ -1,0 +1,51 @@
+"""BlockPoses: the blocks' planar poses (x, y, yaw) picked out of a MultibodyPlant's body poses.
+
+The station exports it as ``block_poses``, the ground truth that the planner's state, the
+ground-truth estimator and the benchmarks read.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class BlockPoses(LeafSystem):
+    """Planar poses of the given bodies, in the order given.
+
+    .. pydrake_system::
+
+        name: BlockPoses
+        input_ports:
+        - body_poses
+        output_ports:
+        - block_poses
+
+    ``body_poses``: a MultibodyPlant's ``body_poses`` output (list of RigidTransform, indexed
+    by BodyIndex). ``block_poses``: 3n vector, for body k of ``body_indices`` the world x (m),
+    y (m) and yaw (rad, about world z, in (-pi, pi]) of its frame.
+    """
+
+    def __init__(self, body_indices: Sequence[int]):
+        super().__init__()
+        self._indices = [int(i) for i in body_indices]
+        self._body_poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareVectorOutputPort("block_poses", BasicVector(3 * len(self._indices)), self._calc_block_poses,
+                                     {self.input_port_ticket(self._body_poses.get_index())})
+
+    def _calc_block_poses(self, context, output):
+        poses = self._body_poses.Eval(context)
+        out = np.empty(3 * len(self._indices))
+        for k, i in enumerate(self._indices):
+            X = poses[i]
+            R = X.rotation().matrix()
+            p = X.translation()
+            out[3 * k:3 * k + 3] = (p[0], p[1], np.arctan2(R[1, 0], R[0, 0]))
+        output.SetFromVector(out)
+
+
+__all__ = ["BlockPoses"]

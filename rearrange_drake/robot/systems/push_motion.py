@@ -1,0 +1,364 @@
+"""Push motion: the joint trajectories the :class:`~.push_controller.PushController` follows.
+
+A push is planned as one joint-space :class:`PushTrajectory` from the current commanded
+posture: approach (to above the pre-push pose at the safe height), descend (to the push
+height), dwell, push (straight along the push direction), settle (dwell), lift (to the safe
+height) and, optionally, home. Waypoints come from Drake's InverseKinematics
+(:func:`rearrange_drake.robot.arm_model.SolvePusherIK`) on a plant holding only the arm:
+
+- straight tip lines (descend, push, lift) are dense chains of IK knots, one every
+  ``knot_spacing_m``, each seeded by the previous one, so the fence tip follows the line to
+  well under a millimetre; they are timed by a trapezoidal speed profile
+  (:func:`TrapezoidalTimes`);
+- transits (approach, home) interpolate in joint space with smooth, zero end-velocity time
+  scaling (:func:`SmoothJointMove`), checked by forward kinematics to stay above the safe
+  height, with a via point above the path where a sample dips below it.
+
+The knots are joined by Drake's ``PiecewisePolynomial.FirstOrderHold`` (linear interpolation
+between knots, constant before the first and after the last one); the named phases are kept
+alongside. Planning failures raise :class:`PushPlanError` with the fault name the controller
+reports (``unreachable``, ``off_table``).
+
+Settings are read from a :class:`~.push_controller.PushControllerParams` (SI units).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.trajectories import PiecewisePolynomial
+
+from .. import arm_model as am
+
+if TYPE_CHECKING:
+    from pydrake.math import RigidTransform
+
+    from .push_controller import PushControllerParams
+
+PHASES = ("approach", "descend", "dwell", "push", "settle", "lift", "home", "hold")
+"""Phase names a PushTrajectory may hold (``hold``: a short stop when nothing else can be planned)."""
+
+MIN_KNOT_INTERVAL_S = 1e-9
+"""Knots closer in time than this to the previous one are dropped (breaks must increase)."""
+
+
+class PushPlanError(Exception):
+    """A push cannot be planned: ``fault`` (a :data:`~.push_controller.FAULTS` name) and a
+    one-line ``detail`` for the controller's status."""
+
+    def __init__(self, fault: str, detail: str):
+        super().__init__(detail)
+        self.fault, self.detail = fault, detail
+
+
+@dataclass(frozen=True, eq=False)
+class PushTrajectory:
+    """Commanded joint positions over time, with named phases.
+
+    ``positions``: a (7 x 1) first-order-hold PiecewisePolynomial (rad, time in s, the
+    simulation's clock); ``phases``: ((name, t_start_s, t_end_s), ...) in time order;
+    ``end_positions_rad``: the last knot (7,, read-only) exactly (evaluating the polynomial at
+    its end time rounds), where the arm is held afterwards and the next plan starts.
+    Immutable: copies share the polynomial, which must not be modified (this keeps the
+    controller's abstract state, copied by Drake on every update, cheap to copy).
+    """
+
+    positions: PiecewisePolynomial
+    phases: tuple[tuple[str, float, float], ...]
+    end_positions_rad: np.ndarray
+
+    def __copy__(self) -> "PushTrajectory":
+        return self
+
+    def __deepcopy__(self, memo) -> "PushTrajectory":
+        return self
+
+    @property
+    def start_time_s(self) -> float:
+        return self.positions.start_time()
+
+    @property
+    def end_time_s(self) -> float:
+        return self.positions.end_time()
+
+    def value(self, time_s: float) -> np.ndarray:
+        """Joint positions (7,) at ``time_s``, held constant outside the trajectory's span."""
+        return self.positions.value(time_s)[:, 0]
+
+    def phase(self, time_s: float) -> str:
+        """Name of the phase at ``time_s``: 'end' at or after the end, '' before the start."""
+        for name, t0, t1 in self.phases:
+            if t0 <= time_s < t1:
+                return name
+        return "end" if time_s >= self.end_time_s else ""
+
+    def phase_interval(self, name: str) -> tuple[float, float] | None:
+        """(start, end) times (s) of the first phase called ``name``, None if there is none."""
+        for n, t0, t1 in self.phases:
+            if n == name:
+                return t0, t1
+        return None
+
+    def then(self, other: "PushTrajectory") -> "PushTrajectory":
+        """This trajectory followed by ``other``, which must start when this one ends."""
+        positions = copy.copy(self.positions)
+        positions.ConcatenateInTime(other.positions)
+        return PushTrajectory(positions, self.phases + other.phases, other.end_positions_rad)
+
+
+def AssembleTrajectory(t0_s: float, q0: Sequence[float], pieces) -> PushTrajectory:
+    """A PushTrajectory starting at ``q0`` (rad) at ``t0_s`` from ``pieces``:
+    [(phase name, durations (k,) s after the piece's start, knots (k, 7) rad), ...], each
+    piece starting where the previous one ended. Knots within MIN_KNOT_INTERVAL_S of their
+    predecessor are dropped."""
+    ts, qs, phases = [t0_s], [np.asarray(q0, float)], []
+    t = t0_s
+    for name, dts, knots in pieces:
+        start = t
+        for dt, q in zip(dts, knots):
+            ts.append(start + float(dt))
+            qs.append(np.asarray(q, float))
+        t = ts[-1]
+        phases.append((name, start, t))
+    tt, qq = np.asarray(ts), np.asarray(qs)
+    keep = np.concatenate([[True], np.diff(tt) > MIN_KNOT_INTERVAL_S])
+    tt, qq = tt[keep], qq[keep]
+    q_end = qq[-1].copy()
+    q_end.setflags(write=False)
+    return PushTrajectory(PiecewisePolynomial.FirstOrderHold(tt, qq.T), tuple(phases), q_end)
+
+
+def SmoothJointMove(q0: Sequence[float], q1: Sequence[float], velocity_limits_rad_per_s: Sequence[float], *,
+                    joint_speed_fraction: float, min_duration_s: float = 0.0, samples: int = 12):
+    """Joint-space move q0 -> q1 with the smooth time scaling s = 3 tau^2 - 2 tau^3 (zero
+    velocity at both ends): (durations (samples,) s after the start, knots (samples, 7) rad),
+    q0 itself excluded. The duration is 1.5 times the slowest joint's travel at
+    ``joint_speed_fraction`` of its limit (the scaling's peak speed is 1.5 times the mean),
+    at least ``min_duration_s`` and 0.05 s."""
+    q0, q1 = np.asarray(q0), np.asarray(q1)
+    vlim = np.asarray(velocity_limits_rad_per_s, float)
+    T = max(1.5 * float(np.max(np.abs(q1 - q0) / (joint_speed_fraction * vlim))), min_duration_s, 0.05)
+    tau = np.linspace(0, 1, samples + 1)[1:]
+    s = 3 * tau ** 2 - 2 * tau ** 3
+    return T * tau, q0 + s[:, None] * (q1 - q0)
+
+
+def TrapezoidalTimes(length_m: float, speed_m_per_s: float, accel_m_per_s2: float):
+    """Time (s) at which a trapezoidal speed profile (accelerate at ``accel_m_per_s2`` to
+    ``speed_m_per_s`` or as far as half the length allows, cruise, decelerate to rest)
+    reaches arc length s along a path of ``length_m``: returns ``time_at(s)``."""
+    L, a = float(length_m), float(accel_m_per_s2)
+    speed = float(speed_m_per_s)
+    d_acc = min(speed ** 2 / (2 * a), L / 2)
+    v_peak = math.sqrt(2 * a * d_acc)
+    t_acc = v_peak / a
+    t_total = 2 * t_acc + (L - 2 * d_acc) / v_peak if v_peak > 0 else 0.0
+
+    def time_at(s: float) -> float:
+        if s <= d_acc:
+            return math.sqrt(2 * s / a)
+        if s <= L - d_acc:
+            return t_acc + (s - d_acc) / v_peak
+        return t_total - math.sqrt(max(2 * (L - s) / a, 0.0))
+
+    return time_at
+
+
+def CheckFenceOnTable(table_xy_bounds_m: Sequence[float] | None, start_xy_m: Sequence[float],
+                      direction: Sequence[float], distance_m: float, *, fence_width_m: float,
+                      fence_thickness_m: float) -> None:
+    """Raise PushPlanError('off_table') if the fence (``fence_width_m`` across the unit
+    ``direction``, ``fence_thickness_m`` along it, centred on the pusher centre) leaves the
+    table (xmin, xmax, ymin, ymax) at the start or the end of the push; the path between
+    is their convex hull, so checking both ends checks it all. None bounds: no check."""
+    b = table_xy_bounds_m
+    if b is None:
+        return
+    d = np.asarray(direction)
+    nrm = np.array([-d[1], d[0]])
+    hw, ht = fence_width_m / 2, fence_thickness_m / 2
+    for c in (np.asarray(start_xy_m), np.asarray(start_xy_m) + distance_m * d):
+        for sa in (-1, 1):
+            for sb in (-1, 1):
+                x, y = c + sa * ht * d + sb * hw * nrm
+                if not (b[0] <= x <= b[1] and b[2] <= y <= b[3]):
+                    raise PushPlanError("off_table", f"the fence would leave the table at "
+                                        f"x={x:.3f} y={y:.3f} m (table x {b[0]:.3f}..{b[1]:.3f}, "
+                                        f"y {b[2]:.3f}..{b[3]:.3f} m)")
+
+
+def _yaw(X: "RigidTransform") -> float:
+    R = X.rotation().matrix()
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+class PushMotionPlanner:
+    """Plans push trajectories on ``controller_plant``, a finalized plant holding only the
+    arm at the station's base pose (:func:`~.push_controller.MakeArmControllerPlant`), with
+    the settings ``params``. Holds its own plant context for IK and forward kinematics, so
+    one planner must not be used from two threads at once."""
+
+    def __init__(self, controller_plant: MultibodyPlant, params: "PushControllerParams"):
+        self.params = params
+        self.plant = controller_plant
+        self._ctx = controller_plant.CreateDefaultContext()
+        self._tip = controller_plant.GetFrameByName(am.PUSHER_TIP_FRAME)
+        self.velocity_limits_rad_per_s = np.asarray(controller_plant.GetVelocityUpperLimits(), float)
+        self.home_positions_rad = np.asarray(params.home_positions_rad, float)
+
+    # ------------------------------------------------------------------ kinematics
+    def tip_pose(self, q: Sequence[float]) -> "RigidTransform":
+        """pusher_tip pose in the world for joint positions ``q`` (rad)."""
+        self.plant.SetPositions(self._ctx, q)
+        return self._tip.CalcPoseInWorld(self._ctx)
+
+    def solve_ik(self, xyz_m: Sequence[float], yaw_rad: float, seed: Sequence[float], what: str) -> np.ndarray:
+        """Joint positions (7,) putting pusher_tip at ``xyz_m`` facing ``yaw_rad``, drawn towards
+        the home posture and seeded by ``seed``; PushPlanError('unreachable') naming ``what``."""
+        q = am.SolvePusherIK(self.plant, xyz_m, yaw_rad, q_nominal=self.home_positions_rad, q_seed=seed,
+                             context=self._ctx)
+        if q is None:
+            raise PushPlanError("unreachable", f"no IK solution for the {what} "
+                                f"(tip at x={xyz_m[0]:.3f} y={xyz_m[1]:.3f} z={xyz_m[2]:.3f} m, "
+                                f"yaw {math.degrees(yaw_rad):.0f} deg)")
+        return q
+
+    # ------------------------------------------------------------------ pieces
+    def joint_move(self, q0, q1, min_duration_s: float = 0.0):
+        """:func:`SmoothJointMove` with this arm's velocity limits and ``joint_speed_fraction``."""
+        return SmoothJointMove(q0, q1, self.velocity_limits_rad_per_s,
+                               joint_speed_fraction=self.params.joint_speed_fraction,
+                               min_duration_s=min_duration_s)
+
+    def transit(self, q0, q1, speed_m_per_s: float):
+        """Joint-space transit q0 -> q1 (durations, knots), lasting at least 1.5 x the tip's
+        straight-line distance / ``speed_m_per_s``; if a sample would dip more than 1 cm below
+        the lower of the end heights and the safe height, it goes through a via point 5 cm
+        above the higher end, midway."""
+        p0, p1 = self.tip_pose(q0).translation(), self.tip_pose(q1).translation()
+        dist = float(np.linalg.norm(p1 - p0))
+        dt, knots = self.joint_move(q0, q1, 1.5 * dist / speed_m_per_s)
+        floor = min(p0[2], p1[2], self.params.safe_height_m) - 0.01
+        zs = [self.tip_pose(q).translation()[2] for q in knots]
+        if min(zs) >= floor:
+            return dt, knots
+        mid = 0.5 * (p0 + p1)
+        mid[2] = max(p0[2], p1[2]) + 0.05
+        yaw = _yaw(self.tip_pose(q1))
+        qv = self.solve_ik(mid, yaw, q1, "transit via point")
+        dt_a, k_a = self.joint_move(q0, qv, 0.75 * dist / speed_m_per_s)
+        dt_b, k_b = self.joint_move(qv, q1, 0.75 * dist / speed_m_per_s)
+        return np.concatenate([dt_a, dt_a[-1] + dt_b]), np.vstack([k_a, k_b])
+
+    def line(self, q_start, p0, p1, yaw_rad: float, speed_m_per_s: float, what: str):
+        """Straight tip line p0 -> p1 (m) at constant yaw: (durations, knots) with an IK knot
+        every ``knot_spacing_m`` (each seeded by the previous, the first by ``q_start``),
+        timed by :func:`TrapezoidalTimes` (``accel_m_per_s2``, cruise ``speed_m_per_s``)."""
+        L = float(np.linalg.norm(np.asarray(p1) - np.asarray(p0)))
+        n = max(1, int(math.ceil(L / self.params.knot_spacing_m)))
+        time_at = TrapezoidalTimes(L, speed_m_per_s, self.params.accel_m_per_s2)
+        q, ts, qs = np.asarray(q_start), [], []
+        for k in range(1, n + 1):
+            s = L * k / n
+            p = np.asarray(p0) + (np.asarray(p1) - np.asarray(p0)) * (s / L)
+            q = self.solve_ik(p, yaw_rad, q, what)
+            ts.append(time_at(s))
+            qs.append(q)
+        return np.asarray(ts), np.asarray(qs)
+
+    # ------------------------------------------------------------------ plans
+    def check_table(self, start_xy_m, direction, distance_m: float) -> None:
+        """:func:`CheckFenceOnTable` with this planner's table bounds and fence size."""
+        p = self.params
+        CheckFenceOnTable(p.table_xy_bounds_m, start_xy_m, direction, distance_m,
+                          fence_width_m=p.fence_width_m, fence_thickness_m=p.fence_thickness_m)
+
+    def plan_push(self, t0_s: float, q_now, start_xy_m, direction, distance_m: float) -> PushTrajectory:
+        """The push trajectory from ``q_now`` at ``t0_s``: approach, descend, dwell, push,
+        settle, lift, and home if ``return_home``. ``start_xy_m``: pusher centre at the
+        pre-push pose; ``direction``: unit push direction. Raises PushPlanError.
+
+        The fence is symmetric, so either of its faces can push: the planner takes the one
+        (pusher_tip yaw = push yaw, or push yaw + pi with the tip frame on the far face)
+        whose pre-push posture is nearer the current one in joint time, which halves the
+        worst joint 7 swing."""
+        p = self.params
+        d = np.asarray(direction, float)
+        yaw = math.atan2(d[1], d[0])
+        face0 = np.asarray(start_xy_m, float) + p.fence_thickness_m / 2 * d
+        best = None
+        for flip in (False, True):
+            tip0 = face0 - (p.fence_thickness_m * d if flip else 0.0)
+            above = np.array([tip0[0], tip0[1], p.safe_height_m])
+            y = yaw + (math.pi if flip else 0.0)
+            try:
+                qa = self.solve_ik(above, y, q_now, "pre-push pose at safe height")
+            except PushPlanError as e:
+                err = e
+                continue
+            cost = float(np.max(np.abs(qa - q_now) / self.velocity_limits_rad_per_s))
+            if best is None or cost < best[0]:
+                best = (cost, tip0, y, qa)
+        if best is None:
+            raise err
+        _, tip0, yaw, q_above = best
+        tip1 = tip0 + distance_m * d
+        above = np.array([tip0[0], tip0[1], p.safe_height_m])
+        down = np.array([tip0[0], tip0[1], p.push_height_m])
+        end = np.array([tip1[0], tip1[1], p.push_height_m])
+        end_up = np.array([tip1[0], tip1[1], p.safe_height_m])
+        q_down = self.solve_ik(down, yaw, q_above, "pre-push pose at push height")
+        dt_push, q_push = self.line(q_down, down, end, yaw, p.speed_m_per_s, "push")
+        dt_lift, q_lift = self.line(q_push[-1], end, end_up, yaw, p.descent_speed_m_per_s, "lift")
+        pieces = [("approach",) + self.transit(q_now, q_above, p.transit_speed_m_per_s)]
+        dt_desc, q_desc = self.line(q_above, above, down, yaw, p.descent_speed_m_per_s, "descent")
+        pieces.append(("descend", dt_desc, q_desc))
+        pieces.append(("dwell", np.array([p.dwell_s]), q_desc[-1:].copy()))
+        pieces.append(("push", dt_push, q_push))
+        pieces.append(("settle", np.array([p.dwell_s]), q_push[-1:].copy()))  # stop before lifting
+        pieces.append(("lift", dt_lift, q_lift))
+        if p.return_home:
+            pieces.append(("home",) + self.transit(q_lift[-1], self.home_positions_rad, p.transit_speed_m_per_s))
+        return AssembleTrajectory(t0_s, q_now, pieces)
+
+    def plan_lift_and_home(self, t0_s: float, q_now, then_home: bool) -> PushTrajectory:
+        """Lift straight up to the safe height from ``q_now`` at ``t0_s`` (skipped if IK fails),
+        then go home if ``then_home``; a 0.05 s hold if neither is possible."""
+        p = self.params
+        X = self.tip_pose(q_now)
+        pos = X.translation()
+        up = np.array([pos[0], pos[1], max(p.safe_height_m, pos[2])])
+        pieces = []
+        try:
+            dt, q = self.line(q_now, pos, up, _yaw(X), p.descent_speed_m_per_s, "lift")
+            pieces.append(("lift", dt, q))
+            q_up = q[-1]
+        except PushPlanError:
+            q_up = np.asarray(q_now)
+        if then_home:
+            pieces.append(("home",) + self.transit(q_up, self.home_positions_rad, p.transit_speed_m_per_s))
+        if not pieces:
+            pieces.append(("hold", np.array([0.05]), np.asarray(q_now)[None, :]))
+        return AssembleTrajectory(t0_s, q_now, pieces)
+
+    def plan_back_off_retry(self, t0_s: float, q_now, start_xy_m, direction, distance_m: float):
+        """After the fence landed on something: lift from ``q_now`` at ``t0_s``, then push
+        again from ``back_off_m`` further back against the unit ``direction`` with the same
+        end point. Returns (new start_xy_m (2,), new distance_m, trajectory); raises
+        PushPlanError (off_table, unreachable) if the backed-off push cannot be planned."""
+        d = np.asarray(direction, float)
+        start = np.asarray(start_xy_m, float) - self.params.back_off_m * d
+        distance = distance_m + self.params.back_off_m
+        self.check_table(start, d, distance)
+        lift = self.plan_lift_and_home(t0_s, q_now, False)
+        again = self.plan_push(lift.end_time_s, lift.end_positions_rad, start, d, distance)
+        return start, distance, lift.then(again)
+
+
+__all__ = ["AssembleTrajectory", "CheckFenceOnTable", "MIN_KNOT_INTERVAL_S", "PHASES", "PushMotionPlanner",
+           "PushPlanError", "PushTrajectory", "SmoothJointMove", "TrapezoidalTimes"]

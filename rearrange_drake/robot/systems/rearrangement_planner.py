@@ -1,0 +1,84 @@
+"""RearrangementPlanner: ILS (or epsilon-greedy) on the planar surrogate, closing the loop.
+
+At the first full estimate it plans from the observed block poses; after each push it follows,
+repairs or replans the plan (:class:`rearrange_drake.core.planning.replanning.Replanner`) and
+sends the next push. See :mod:`.push_loop` for the loop itself (ports, timing, faults).
+"""
+
+from __future__ import annotations
+
+import math
+
+from ...core.planning.replanning import LoopMemory, Replanner, ReplanSettings
+from ..closed_loop_config import ClosedLoopConfig
+from .push_loop import PushLoop
+
+
+def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem,
+                    table_xy_bounds_m) -> ReplanSettings:
+    """The closed-loop settings (SI) in the problem's units: deviations and margins divided by
+    metres per unit; the pusher region is the workspace grown by ``pusher_margin_m`` on every
+    side, within the table (less the fence's reach is left to the arm's own checks)."""
+    mpu = float(meters_per_unit)
+    x0, x1, y0, y1 = problem.workspace.bounds
+    m = config.pusher_margin_m / mpu
+    tx0, tx1, ty0, ty1 = (v / mpu for v in table_xy_bounds_m)
+    pusher = (max(x0 - m, tx0), min(x1 + m, tx1), max(y0 - m, ty0), min(y1 + m, ty1))
+    dev = config.deviation_m / mpu if math.isfinite(config.deviation_m) else math.inf
+    return ReplanSettings(algorithm=config.algorithm, engine=config.engine, deviation=dev,
+                          deviation_rad=config.deviation_rad, repair=config.repair,
+                          first_plan_time_s=config.first_plan_time_s, replan_time_s=config.replan_time_s,
+                          max_iterations=config.max_iterations, max_stalled_replans=config.max_stalled_replans,
+                          block_margin=config.block_margin_m / mpu, pusher_bounds=pusher)
+
+
+class RearrangementPlanner(PushLoop):
+    """Plans pushes from the estimated poses and sends them one at a time.
+
+    .. pydrake_system::
+
+        name: RearrangementPlanner
+        input_ports:
+        - estimated_poses
+        - push_status
+        output_ports:
+        - push_command
+        - planner_status
+
+    ``estimated_poses``: abstract EstimatedPoses (SI); ``push_status``: the PushController's
+    abstract PushStatus; ``push_command``: abstract PushCommand (SI, world frame);
+    ``planner_status``: abstract PlannerStatus. ``task``: goals resolved once for the run;
+    ``config``: :class:`ClosedLoopConfig`; ``seed`` seeds every plan (plan k: ``[seed, k]``).
+    Call :meth:`warmup` before simulating so that the first plan does not include the
+    surrogate's kernel loading.
+    """
+
+    def __init__(self, *, task, meters_per_unit: float, table_xy_bounds_m, config: ClosedLoopConfig | None = None,
+                 seed: int = 0):
+        config = config or ClosedLoopConfig()
+        super().__init__(task=task, meters_per_unit=meters_per_unit, table_xy_bounds_m=table_xy_bounds_m,
+                         settle_s=config.settle_s, first_estimate_timeout_s=config.first_estimate_timeout_s,
+                         max_unseen_s=config.max_unseen_s, max_pushes=config.max_pushes,
+                         max_sim_time_s=config.max_sim_time_s, period_s=config.period_s)
+        self.config = config
+        self.settings = replan_settings(config, meters_per_unit=meters_per_unit, problem=task.problem,
+                                        table_xy_bounds_m=table_xy_bounds_m)
+        self.replanner = Replanner(task, self.settings, seed=seed)
+
+    def warmup(self) -> float:
+        """Load (or compile) the surrogate's kernels; returns the seconds it took."""
+        return self.replanner.warmup()
+
+    def start(self, observed, t):
+        d, mem = self.replanner.start(observed, LoopMemory())
+        return d.kind, d.step, mem, d.planning_wall_s, d.reason
+
+    def decide(self, observed, memory, aborted, t):
+        d, mem = self.replanner.after_push(observed, memory, aborted=aborted)
+        return d.kind, d.step, mem, d.planning_wall_s, d.reason
+
+    def counters(self, memory):
+        return (memory.replans, memory.repairs) if memory is not None else (0, 0)
+
+
+__all__ = ["RearrangementPlanner", "replan_settings"]
