@@ -11,6 +11,8 @@ block:
   dynamic_friction: 0.3
   hydroelastic_modulus_pa: 5.0e+6
   hunt_crossley_dissipation_s_per_m: 5.0
+pusher:
+  return_home: false  # straight from one push to the next (the closed loop needs no home)
 plant_config:
   time_step: 0.002
   discrete_contact_approximation: lagged

@@ -25,6 +25,7 @@ pusher:
   safe_height_m: 0.06
   speed_m_per_s: 0.15
   transit_speed_m_per_s: 0.3
+  return_home: false  # straight from one push to the next (the closed loop needs no home)
 cameras:
   under_table:
     name: under_table

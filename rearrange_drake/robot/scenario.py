@@ -121,7 +121,8 @@ class PusherConfig:
 
     ``width_m`` (across the push) / ``thickness_m`` (along it) None: the problem's pusher
     length / thickness times ``meters_per_unit``. Heights are of the fence's bottom edge above
-    the table top.
+    the table top. ``return_home``: after each push the arm returns to its home posture (True)
+    or waits above the push's end and goes straight to the next pre-push pose (False).
     """
 
     width_m: Optional[float] = None
@@ -131,6 +132,7 @@ class PusherConfig:
     safe_height_m: float = 0.06
     speed_m_per_s: float = 0.15
     transit_speed_m_per_s: float = 0.3
+    return_home: bool = True
 
 
 def _default_plant_config() -> MultibodyPlantConfig:

@@ -125,14 +125,14 @@ class PushControllerParams:
     @staticmethod
     def from_spec(spec: "StationSpec", **overrides) -> "PushControllerParams":
         """Settings for the station ``spec``: fence width and thickness, home posture and
-        table bounds from the spec, speeds and heights from ``spec.scenario.pusher``, the
+        table bounds from the spec, speeds, heights and ``return_home`` from ``spec.scenario.pusher``, the
         rest the defaults; then ``overrides`` (field name -> value)."""
         p = spec.scenario.pusher
         kw = dict(speed_m_per_s=p.speed_m_per_s, transit_speed_m_per_s=p.transit_speed_m_per_s,
                   push_height_m=p.push_height_m, safe_height_m=p.safe_height_m,
                   fence_width_m=spec.fence_width_m, fence_thickness_m=spec.fence_thickness_m,
                   home_positions_rad=tuple(spec.home_positions_rad),
-                  table_xy_bounds_m=tuple(spec.table_xy_bounds_m))
+                  table_xy_bounds_m=tuple(spec.table_xy_bounds_m), return_home=bool(p.return_home))
         kw.update(overrides)
         return PushControllerParams(**kw)
 

@@ -1,0 +1,521 @@
+"""Closed loop vs open loop on the planar proxy: the surrogate plans, Box2D executes.
+
+For each problem and trial seed (trial N uses seed N; ``character`` trial N plans letter
+N mod 26, as ``rearrange bench`` does), in a :class:`PlanarPushWorld` with ``engine="box2d"``
+(the robot and cameras stand-in: every push is rolled out by Box2D, the blocks are observed
+with Gaussian noise of 0.3 mm and 0.005 rad, seeded with the trial seed):
+
+- ``open``: ILS plans on the quasi-static surrogate from the task's initial state at the
+  problem's time limit, and :class:`PlanPlayer` replays the plan push by push, whatever the
+  blocks do;
+- ``closed``: :class:`RearrangementPlanner` with the default :class:`ClosedLoopConfig` (or a
+  variant's) plans from the first observation and follows / repairs / replans after every push.
+
+The table and the pusher's margin beyond the workspace are the product's: the default
+scenario's table for the problem (:func:`ResolveStationSpec`), and the open-loop plan uses the
+same pusher region as the closed loop's plans, so the two differ only in the feedback.
+
+Success is the world's TRUE final state being TERMINAL. One JSON line per run is appended
+(and flushed) by the parent process to ``--out``; a (problem, seed, mode, variant) already
+there is skipped, so an interrupted run resumes. ``report`` writes the Markdown section of
+``benchmarks/closed_loop.md`` (the rest of that file is kept).
+
+    python benchmarks/closed_loop.py planar --trials 20
+    python benchmarks/closed_loop.py planar --trials 10 --problems sorting-24,singulate-33 --variant no-repair
+    python benchmarks/closed_loop.py report
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # before numba is imported: one core per run
+os.environ.setdefault("DRAKE_ALLOW_NETWORK", "none")
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import datetime  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import multiprocessing  # noqa: E402
+import platform  # noqa: E402
+import re  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections import Counter  # noqa: E402
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from rearrange_drake.bench.spec import PAPER_PROBLEMS, check_problems, trial_specs  # noqa: E402
+from rearrange_drake.bench.stats import median, wilson_interval  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+DEFAULT_OUT = HERE / "results" / "closed_loop_planar.jsonl"
+DEFAULT_MD = HERE / "closed_loop.md"
+RECORD_VERSION = 1
+NOISE_M = 0.0003  # about the AprilTag estimator's position error (benchmarks/perception.md)
+NOISE_RAD = 0.005
+WORLD_ENGINE = "box2d"
+PUSH_DURATION_S = 1.0
+MODES = ("open", "closed")
+VARIANTS = {
+    # name: ClosedLoopConfig changes
+    "default": {},
+    "replan-every-push": {"deviation_m": math.inf},
+    "no-repair": {"repair": False},
+}
+PLANAR_BEGIN = "<!-- closed_loop.py report: planar begin -->"
+PLANAR_END = "<!-- closed_loop.py report: planar end -->"
+PLANAR_HEADING = "## Planar proxy (Box2D world)"
+DRAKE_HEADING = "## Drake station runs"
+
+
+# --------------------------------------------------------------------------- machine
+def machine_info() -> dict:
+    model = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        nproc = int(subprocess.run(["nproc"], capture_output=True, text=True, check=True).stdout.strip())
+    except (OSError, ValueError, subprocess.CalledProcessError):
+        nproc = os.cpu_count()
+    return {"cpu": model, "nproc": nproc, "python": platform.python_version(), "system": platform.platform()}
+
+
+# --------------------------------------------------------------------------- one run
+def _config(variant: str):
+    from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig
+
+    return dataclasses.replace(ClosedLoopConfig(), **VARIANTS[variant])
+
+
+def _loop_kwargs(config) -> dict:
+    return dict(settle_s=config.settle_s, first_estimate_timeout_s=config.first_estimate_timeout_s,
+                max_unseen_s=config.max_unseen_s, max_pushes=config.max_pushes,
+                max_sim_time_s=config.max_sim_time_s, period_s=config.period_s)
+
+
+def _json_float(v: float, nd: int = 4):
+    return None if v is None or not math.isfinite(v) else round(float(v), nd)
+
+
+def run_one(spec: dict) -> dict:
+    """Run one (problem, seed, mode, variant) and return its record."""
+    from rearrange_drake.core.goals import Goals
+    from rearrange_drake.core.planning.planner import Planner
+    from rearrange_drake.core.problem_file import load_problem
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
+    from rearrange_drake.robot.systems.plan_player import PlanPlayer
+    from rearrange_drake.robot.systems.planar_world import PlanarPushWorld, RunPlanarLoop
+    from rearrange_drake.robot.systems.rearrangement_planner import RearrangementPlanner, replan_settings
+
+    seed, mode, variant = int(spec["seed"]), spec["mode"], spec["variant"]
+    problem = load_problem(spec["problem_file"])
+    task = problem.make_task(seed)
+    station = ResolveStationSpec(LoadScenario(data=json.dumps({"problem": spec["problem_file"]})), task=task)
+    mpu, table = station.meters_per_unit, station.table_xy_bounds_m
+    config = _config(variant)
+    world = PlanarPushWorld(task=task, meters_per_unit=mpu, table_xy_bounds_m=table, engine=WORLD_ENGINE,
+                            push_duration_s=PUSH_DURATION_S, noise_m=NOISE_M, noise_rad=NOISE_RAD, seed=seed)
+    compile_s = world.warmup()
+    plan_info: dict = {}
+    if mode == "open":
+        rs = replan_settings(config, meters_per_unit=mpu, problem=problem, table_xy_bounds_m=table)
+        planner = Planner(task, algorithm=config.algorithm, engine=config.engine, pusher_bounds=rs.pusher_bounds,
+                          block_margin=rs.block_margin)
+        compile_s += planner.warmup()
+        t0 = time.perf_counter()
+        result = planner.plan(seed=seed, time_limit_s=problem.planner.time_limit_s)
+        plan_wall = time.perf_counter() - t0
+        plan_info = {"plan_solved": bool(result.solved), "plan_pushes": result.num_pushes,
+                     "plan_objects_at_goal": int(result.objects_at_goal)}
+        loop = PlanPlayer(result.steps, task=task, meters_per_unit=mpu, table_xy_bounds_m=table,
+                          **_loop_kwargs(config))
+    else:
+        loop = RearrangementPlanner(task=task, meters_per_unit=mpu, table_xy_bounds_m=table, config=config, seed=seed)
+        compile_s += loop.warmup()
+        plan_wall = 0.0
+    t0 = time.perf_counter()
+    status, ls, xf, sim_s = RunPlanarLoop(loop, world, max_sim_s=config.max_sim_time_s + 60.0)
+    loop_wall = time.perf_counter() - t0
+    goals = Goals(task)
+    at_goal, _ = goals.status(xf)
+    constrained = goals.arrays.block_group >= 0
+    missing = [int(i) for i in np.flatnonzero(constrained & ~at_goal)]
+    recs = ls.records
+    errs = [r.error_max_m * 1e3 for r in recs if r.finished and math.isfinite(r.error_max_m)]
+    planning_wall = plan_wall + sum(r.planning_wall_s for r in recs)
+    kinds = Counter(r.kind for r in recs)
+    faults = Counter(r.fault for r in recs if r.fault)
+    return {
+        "version": RECORD_VERSION,
+        "problem": spec["problem"],
+        "problem_file": spec["problem_file"],
+        "letter": spec.get("letter"),
+        "seed": seed,
+        "mode": mode,
+        "variant": variant,
+        "solved": bool(goals.is_terminal(xf)),
+        "loop_solved": status.mode == "solved",
+        "objects_at_goal": int(goals.num_at_goal(xf)),
+        "num_objects": int(goals.num_constrained),
+        "num_blocks": problem.num_blocks,
+        "pushes_sent": int(status.pushes_sent),
+        "pushes_done": int(status.pushes_done),
+        "aborted": int(status.pushes_aborted),
+        "replans": int(status.replans),
+        "repairs": int(status.repairs),
+        "kinds": dict(kinds),
+        "faults": dict(faults),
+        "sim_s": round(float(sim_s), 2),
+        "wall_s": round(plan_wall + loop_wall, 3),
+        "planning_wall_s": round(planning_wall, 3),
+        "first_plan_wall_s": round(plan_wall if mode == "open" else (recs[0].planning_wall_s if recs else 0.0), 3),
+        "max_decision_wall_s": round(max([r.planning_wall_s for r in recs], default=0.0), 3),
+        "err_median_mm": _json_float(float(np.median(errs)) if errs else math.nan, 3),
+        "err_p90_mm": _json_float(float(np.percentile(errs, 90)) if errs else math.nan, 3),
+        "final_mode": status.mode,
+        "reason": status.reason,
+        "missing_blocks": missing,
+        "final_state": [[round(float(v), 4) for v in row] for row in xf],
+        **plan_info,
+        "time_limit_s": problem.planner.time_limit_s,
+        "compile_s": round(compile_s, 3),
+        "world": {"engine": WORLD_ENGINE, "noise_m": NOISE_M, "noise_rad": NOISE_RAD,
+                  "push_duration_s": PUSH_DURATION_S, "meters_per_unit": mpu, "table_xy_bounds_m": list(table)},
+        "config": {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                   for k, v in dataclasses.asdict(config).items()},
+        "config_inf": [k for k, v in dataclasses.asdict(config).items() if isinstance(v, float) and math.isinf(v)],
+        "machine": machine_info(),
+        "pid": os.getpid(),
+        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+    }
+
+
+# --------------------------------------------------------------------------- campaign
+def run_key(rec: dict) -> tuple:
+    return rec["problem"], int(rec["seed"]), rec["mode"], rec["variant"]
+
+
+def read_records(path: Path) -> list[dict]:
+    """The records of ``path`` (a last line cut short by a crash is ignored)."""
+    if not path.exists():
+        return []
+    data = path.read_bytes()
+    end = data.rfind(b"\n") + 1
+    out = []
+    for i, line in enumerate(data[:end].split(b"\n")[:-1], start=1):
+        if line.strip():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError as exc:
+                raise SystemExit(f"{path}: line {i} is not valid JSON ({exc.msg})")
+    return out
+
+
+def _append(path: Path, rec: dict) -> None:
+    line = json.dumps(rec, separators=(",", ":"), allow_nan=False) + "\n"
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(line)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _cut_partial_line(path: Path) -> None:
+    if path.exists():
+        data = path.read_bytes()
+        end = data.rfind(b"\n") + 1
+        if end < len(data):
+            with open(path, "r+b") as f:
+                f.truncate(end)
+
+
+def _worker_init() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def cmd_planar(args) -> int:
+    problems = check_problems([p.strip() for p in args.problems.split(",") if p.strip()])
+    if args.variant not in VARIANTS:
+        raise SystemExit(f"unknown variant {args.variant!r} (one of {', '.join(VARIANTS)})")
+    modes = [m.strip() for m in (args.modes or ("open,closed" if args.variant == "default" else "closed")).split(",")]
+    for m in modes:
+        if m not in MODES:
+            raise SystemExit(f"unknown mode {m!r} (one of {', '.join(MODES)})")
+    if "open" in modes and args.variant != "default":
+        raise SystemExit("the open loop does not depend on the closed-loop variant: use --modes closed")
+    seeds = list(range(args.first_seed, args.first_seed + args.trials))
+    specs = []
+    for t in trial_specs(problems, ["ils"], seeds, {}):
+        for mode in modes:
+            specs.append({"problem": t.problem, "problem_file": t.problem_file, "letter": t.letter, "seed": t.seed,
+                          "mode": mode, "variant": args.variant})
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _cut_partial_line(out)
+    done = {run_key(r) for r in read_records(out)}
+    todo = [s for s in specs if run_key(s) not in done]
+    # longest first, so that the last runs do not leave a worker idle
+    weight = {"sorting-100": 4, "sorting-24": 2}
+    todo.sort(key=lambda s: -weight.get(s["problem"], 1))
+    print(f"closed_loop planar: {len(specs) - len(todo)}/{len(specs)} runs already in {out}, {len(todo)} to run "
+          f"on {args.workers} worker(s)", flush=True)
+    if not todo:
+        return 0
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx, initializer=_worker_init)
+    t0 = time.monotonic()
+    n_done = n_solved = 0
+    errors = 0
+    try:
+        futures = {pool.submit(run_one, s): s for s in todo}
+        pending_f = set(futures)
+        while pending_f:
+            finished, pending_f = wait(pending_f, return_when=FIRST_COMPLETED)
+            for f in finished:
+                s = futures[f]
+                exc = f.exception()
+                tag = f"{s['problem']}/{s['seed']}/{s['mode']}/{s['variant']}"
+                if exc is not None:
+                    errors += 1
+                    print(f"  {tag}: ERROR {type(exc).__name__}: {exc}", flush=True)
+                    continue
+                rec = f.result()
+                _append(out, rec)
+                n_done += 1
+                n_solved += rec["solved"]
+                print(f"  [{n_done}/{len(todo)} {time.monotonic() - t0:.0f}s] {tag}: "
+                      f"{'solved' if rec['solved'] else 'NOT solved'} {rec['objects_at_goal']}/{rec['num_objects']} "
+                      f"pushes {rec['pushes_sent']} replans {rec['replans']} repairs {rec['repairs']} "
+                      f"aborted {rec['aborted']} wall {rec['wall_s']:.0f}s"
+                      + (f" ({rec['reason']})" if rec["reason"] else ""), flush=True)
+    except BaseException:
+        for p in list(getattr(pool, "_processes", {}).values()):
+            p.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    print(f"closed_loop planar: {n_done} runs finished ({n_solved} solved), {errors} errors, "
+          f"{time.monotonic() - t0:.0f} s", flush=True)
+    return 1 if errors else 0
+
+
+# --------------------------------------------------------------------------- report
+def _med(values) -> float:
+    values = [v for v in values if v is not None]
+    return median(values) if values else math.nan
+
+
+def _f(v: float, nd: int = 0) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return f"{v:.{nd}f}"
+
+
+def _success(rs: list[dict]) -> str:
+    k, n = sum(r["solved"] for r in rs), len(rs)
+    if not n:
+        return "–"
+    lo, hi = wilson_interval(k, n)
+    return f"**{100 * k / n:.0f}%** ({k}/{n}) [{100 * lo:.0f}%, {100 * hi:.0f}%]"
+
+
+def _problem_order(records: list[dict]) -> list[str]:
+    names = sorted({r["problem"] for r in records})
+    return [p for p in PAPER_PROBLEMS if p in names] + [p for p in names if p not in PAPER_PROBLEMS]
+
+
+def _reason_class(r: dict) -> str:
+    if r["solved"]:
+        return "solved"
+    reason = r.get("reason", "")
+    if r["mode"] == "open":
+        return "plan finished, not terminal" if reason.startswith("plan finished") else (reason or "?")
+    if r.get("loop_solved"):
+        return "observed terminal, true state not"
+    for pat, name in ((r"^no push found", "stalled (no cost-lowering push)"), (r"^push cap", "push cap"),
+                      (r"^simulated time cap", "simulated time cap"), (r"left the table", "block left the table"),
+                      (r"^internal error", "internal error")):
+        if re.search(pat, reason):
+            return name
+    return reason or "?"
+
+
+def planar_section(records: list[dict], out_path: Path) -> list[str]:
+    recs = {}
+    for r in records:
+        recs.setdefault(run_key(r), r)
+    records = list(recs.values())
+    default = [r for r in records if r["variant"] == "default"]
+    problems = _problem_order(default)
+    machine = next((r["machine"] for r in records if "machine" in r), {})
+    try:
+        rel = out_path.resolve().relative_to(HERE.parent)
+    except ValueError:
+        rel = out_path
+    L = [PLANAR_BEGIN, "",
+         "Generated by `python benchmarks/closed_loop.py report` from "
+         f"`{rel}` ({len(records)} runs).", "",
+         "Commands (from the repository root; each resumes whatever the results file holds):", "",
+         "```",
+         "python benchmarks/closed_loop.py planar --trials 20 --workers 2",
+         "python benchmarks/closed_loop.py planar --trials 10 --problems sorting-24,singulate-33 "
+         "--variant replan-every-push",
+         "python benchmarks/closed_loop.py planar --trials 10 --problems sorting-24,singulate-33 --variant no-repair",
+         "python benchmarks/closed_loop.py report",
+         "```", "",
+         f"- Machine: {machine.get('cpu', '?')}, {machine.get('nproc', '?')} cores (`nproc`), Python "
+         f"{machine.get('python', '?')}; 2 worker processes, one run each, single-threaded "
+         "(`NUMBA_NUM_THREADS=1`). Other development processes shared the 2 cores, so wall times are "
+         "upper bounds and the 3 s replan budget bought fewer rollouts than on an idle machine.",
+         f"- World: `PlanarPushWorld(engine=\"box2d\")` (the quasi-static surrogate plans, Box2D executes), "
+         f"push duration {PUSH_DURATION_S:g} s, observation noise σ = {NOISE_M * 1e3:g} mm and {NOISE_RAD:g} rad "
+         "per frame (about the AprilTag estimator's error), seeded with the trial seed; the default scenario's "
+         "table for the problem (`ResolveStationSpec`: 1.0 × 0.8 m, 6.35 mm per unit).",
+         "- Open loop: ILS on the surrogate from the task's initial state at the problem's time limit (stops at "
+         "TERMINAL), same pusher region as the closed loop (workspace + `pusher_margin_m` = 4 cm, within the "
+         "table), replayed push by push with `PlanPlayer`. Closed loop: `RearrangementPlanner` with the default "
+         "`ClosedLoopConfig` (deviation 2 mm / 0.2 rad, repair on, first plan at the problem's time limit, "
+         "replans 3 s, 3 stalled replans fail the run, caps 2000 pushes and 1800 simulated s).",
+         "- Success: the world's TRUE final state is TERMINAL (`Goals(task).is_terminal`). Trial N uses seed N; "
+         "character trial N plans letter N mod 26. Intervals: 95% Wilson score. Medians over all runs of the "
+         "row (solved or not). Prediction error: per push, the largest block position error of the observation "
+         "against the surrogate's prediction (so it includes the 0.3 mm noise); median / p90 over all pushes of "
+         "all runs of the row.", "",
+         "### Open vs closed loop (default settings)", "",
+         "| problem | mode | success [95% Wilson] | objects at goal | median pushes | median replans / repairs "
+         "/ aborted | prediction error median / p90 (mm) | median planning wall (s) | median wall (s) | "
+         "median simulated (s) |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for p in problems:
+        for mode in MODES:
+            rs = sorted((r for r in default if r["problem"] == p and r["mode"] == mode), key=lambda r: r["seed"])
+            if not rs:
+                continue
+            og = sum(r["objects_at_goal"] for r in rs) / max(1, sum(r["num_objects"] for r in rs))
+            errs = _pooled_errors(rs)
+            L.append(f"| {p} | {mode} | {_success(rs)} | {100 * og:.1f}% | {_f(_med(r['pushes_sent'] for r in rs))} | "
+                     f"{_f(_med(r['replans'] for r in rs))} / {_f(_med(r['repairs'] for r in rs))} / "
+                     f"{_f(_med(r['aborted'] for r in rs))} | {errs} | "
+                     f"{_f(_med(r['planning_wall_s'] for r in rs), 1)} | {_f(_med(r['wall_s'] for r in rs), 1)} | "
+                     f"{_f(_med(r['sim_s'] for r in rs))} |")
+    # open-loop plans: how often the surrogate's own plan was terminal
+    L += ["", "Open-loop plans that were TERMINAL on the surrogate (before Box2D executed them): "
+          + "; ".join(f"{p} {sum(r.get('plan_solved', False) for r in rs)}/{len(rs)}"
+                      for p in problems
+                      for rs in [[r for r in default if r['problem'] == p and r['mode'] == 'open']] if rs) + "."]
+    # variants
+    vprob = [p for p in ("sorting-24", "singulate-33") if any(r["problem"] == p and r["variant"] != "default"
+                                                              for r in records)]
+    if vprob:
+        L += ["", "### Variants (closed loop, seeds 0–9)", "",
+              "What each choice buys: `replan-every-push` sets `deviation_m = inf` (ILS replans after every push, "
+              "3 s budget each); `no-repair` sets `repair = False` (a deviation goes straight to a replan); "
+              "`default` is the default config (its runs of seeds 0–9 from the table above).", "",
+              "| problem | variant | success [95% Wilson] | median pushes | median replans | median repairs | "
+              "median aborted | median planning wall (s) | median wall (s) | median simulated (s) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        for p in vprob:
+            for v in VARIANTS:
+                rs = [r for r in records if r["problem"] == p and r["mode"] == "closed" and r["variant"] == v
+                      and r["seed"] < 10]
+                if not rs:
+                    continue
+                L.append(f"| {p} | {v} | {_success(rs)} | {_f(_med(r['pushes_sent'] for r in rs))} | "
+                         f"{_f(_med(r['replans'] for r in rs))} | {_f(_med(r['repairs'] for r in rs))} | "
+                         f"{_f(_med(r['aborted'] for r in rs))} | {_f(_med(r['planning_wall_s'] for r in rs), 1)} | "
+                         f"{_f(_med(r['wall_s'] for r in rs), 1)} | {_f(_med(r['sim_s'] for r in rs))} |")
+    # failures
+    fails = sorted((r for r in records if not r["solved"]),
+                   key=lambda r: (r["variant"] != "default", r["problem"], r["mode"], r["seed"]))
+    L += ["", "### Runs not solved", ""]
+    if not fails:
+        L.append("None.")
+    else:
+        cls = Counter((r["variant"], r["mode"], _reason_class(r)) for r in fails)
+        L += ["| variant | mode | why | runs |", "|---|---|---|---|"]
+        L += [f"| {v} | {m} | {c} | {n} |" for (v, m, c), n in sorted(cls.items())]
+        L += ["", "| problem | letter | seed | mode | variant | objects at goal | pushes | replans | aborted | "
+              "blocks not at goal (true state) | reason |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in fails:
+            miss = r.get("missing_blocks", [])
+            where = ", ".join(f"{i} ({r['final_state'][i][0]:.1f}, {r['final_state'][i][1]:.1f})"
+                              for i in miss[:4]) + (f" +{len(miss) - 4}" if len(miss) > 4 else "")
+            reason = r.get("reason", "").replace("|", "/")
+            if len(reason) > 160:
+                reason = reason[:157] + "..."
+            L.append(f"| {r['problem']} | {r.get('letter') or ''} | {r['seed']} | {r['mode']} | {r['variant']} | "
+                     f"{r['objects_at_goal']}/{r['num_objects']} | {r['pushes_sent']} | {r['replans']} | "
+                     f"{r['aborted']} | {where} | {reason} |")
+    L += ["", PLANAR_END]
+    return L
+
+
+def _pooled_errors(rs: list[dict]) -> str:
+    # per-run medians / p90s (the pooled per-push list is not stored): median over runs
+    med = _med(r.get("err_median_mm") for r in rs)
+    p90 = _med(r.get("err_p90_mm") for r in rs)
+    return f"{_f(med, 1)} / {_f(p90, 1)}"
+
+
+def cmd_report(args) -> int:
+    out = Path(args.out)
+    records = read_records(out)
+    if not records:
+        raise SystemExit(f"no records in {out}")
+    body = planar_section(records, out)
+    md = Path(args.md)
+    if md.exists():
+        text = md.read_text(encoding="utf-8")
+        if PLANAR_BEGIN in text and PLANAR_END in text:
+            a = text.index(PLANAR_BEGIN)
+            b = text.index(PLANAR_END) + len(PLANAR_END)
+            text = text[:a] + "\n".join(body) + text[b:]
+        else:
+            text = text.rstrip("\n") + "\n\n" + PLANAR_HEADING + "\n\n" + "\n".join(body) + "\n"
+    else:
+        text = "\n".join([
+            "# Closed loop in one Drake diagram: benchmark", "",
+            "The planner system (`RearrangementPlanner`: ILS on the quasi-static surrogate; follow the plan while "
+            "the observed blocks stay within 2 mm / 0.2 rad of the prediction, else repair, else replan) against "
+            "the open-loop replay of one plan (`PlanPlayer`).", "",
+            PLANAR_HEADING, "", *body, "",
+            DRAKE_HEADING, "",
+            "_Placeholder: to be filled with the runs on the Drake station (arm, cameras, AprilTag estimator)._", ""])
+    md.write_text(text if text.endswith("\n") else text + "\n", encoding="utf-8")
+    print(f"wrote {md}")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("planar", help="open vs closed loop on the planar Box2D world")
+    p.add_argument("--trials", type=int, default=20)
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--problems", default=",".join(PAPER_PROBLEMS))
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", default=str(DEFAULT_OUT))
+    p.add_argument("--variant", default="default", help=f"closed-loop settings: {', '.join(VARIANTS)}")
+    p.add_argument("--modes", default=None, help="open,closed (default; closed only for a non-default variant)")
+    p.set_defaults(func=cmd_planar)
+    r = sub.add_parser("report", help="write the Markdown section")
+    r.add_argument("--out", default=str(DEFAULT_OUT), help="the results file")
+    r.add_argument("--md", default=str(DEFAULT_MD))
+    r.set_defaults(func=cmd_report)
+    args = ap.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
