@@ -265,9 +265,9 @@ def cmd_planar(args) -> int:
     _cut_partial_line(out)
     done = {run_key(r) for r in read_records(out)}
     todo = [s for s in specs if run_key(s) not in done]
-    # longest first, so that the last runs do not leave a worker idle
-    weight = {"sorting-100": 4, "sorting-24": 2}
-    todo.sort(key=lambda s: -weight.get(s["problem"], 1))
+    # quick problems first (results come early), each problem seed by seed
+    weight = {"sorting-24": 2, "sorting-100": 4}
+    todo.sort(key=lambda s: weight.get(s["problem"], 1))
     print(f"closed_loop planar: {len(specs) - len(todo)}/{len(specs)} runs already in {out}, {len(todo)} to run "
           f"on {args.workers} worker(s)", flush=True)
     if not todo:

@@ -14,6 +14,18 @@ lateral offset, the pre-push pose backed up out of the cluster), travel uniform 
 [``--min-travel``, ``--max-travel``] mm. Every ``--pushes-per-episode`` pushes the station is
 rebuilt with a fresh cluster (next seed), so every push goes into a packed cluster.
 
+Execution: each episode is one rearrangement diagram
+(:func:`rearrange_drake.robot.diagram.MakeRearrangementDiagram` with ``plan=``: station,
+ground-truth estimator, a PlanPlayer, the PushController) that replays the episode's pushes
+open loop, so the pushes are sampled up front: each from the state the surrogate predicts
+after the episode's earlier pushes. The comparison itself does not use that chain: the state
+before push k is the exact plant state the player observed after push k - 1 settled
+(``closed_loop.settle_s``, 0.2 s; before the first push, the initial state), the state after
+it the one observed after push k, and the surrogate is started from the state before. Per push
+the record keeps both states, the highest block centre at the end of the settle
+(``max_height_m``: tipped or lifted blocks show), the controller's outcome, and the simulated
+(sent to next decision) and wall seconds.
+
 The plant keeps the shipped scenarios' physics fixed (block friction set explicitly to
 ``--plant-block-friction``, not taken from the surrogate section, table 0.3, fence 0.4).
 
@@ -73,12 +85,47 @@ def cluster_problem_yaml(n: int, rng: np.random.Generator, surrogate=(0.3, 0.3))
     return "\n".join(lines) + "\n"
 
 
-def simulate(args) -> dict:
+def episode_pushes(task, count: int, rng: np.random.Generator, args) -> list:
+    """``count`` pushes for one episode, sampled up front (the diagram replays them open loop):
+    each from the state the surrogate predicts after the pushes before it (the first from the
+    initial state), with the planner's PushSampler (random, not greedy; travel uniform in
+    [``--min-travel``, ``--max-travel``] mm)."""
     from rearrange_drake.core.planning.actions import PushSampler
+    from rearrange_drake.core.surrogate.registry import make_engine
+
+    sampler = PushSampler(task.problem)
+    engine = make_engine("quasistatic", task)
+    n = task.problem.num_blocks
+    state = np.array(task.initial_state, dtype=np.float64)
+    pushes, tries = [], 0
+    while len(pushes) < count and tries < 200:
+        tries += 1
+        push = sampler.sample(state, np.zeros(n, bool), state.copy(), rng, greedy=False, greedy_distance=0.0,
+                              random_distance=float(rng.uniform(args.min_travel, args.max_travel)))
+        if push is None:
+            continue
+        pushes.append(push)
+        res = engine.push(state, push.start[:2], push.direction, push.max_distance, greedy=False)
+        if res.valid:
+            state = np.array(res.state, dtype=np.float64)
+    return pushes
+
+
+def plan_of(pushes) -> dict:
+    """Pushes (problem units) as the plan data :func:`MakeRearrangementDiagram` replays."""
+    return {"pushes": [{"start": [float(v) for v in p.start], "direction": [float(v) for v in p.direction],
+                        "distance": float(p.max_distance), "max_distance": float(p.max_distance),
+                        "greedy": False, "block": int(p.block)} for p in pushes]}
+
+
+def simulate(args) -> dict:
+    from pydrake.systems.analysis import Simulator
+
     from rearrange_drake.core.problem_file import load_problem
+    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
+    from rearrange_drake.robot.execution import SimulateRearrangement
     from rearrange_drake.robot.scenario import LoadScenario
-    from rearrange_drake.robot.systems.arm_sim import ArmPushSim
-    from rearrange_drake.robot.systems.push_controller import PushCommand
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
 
     rng = np.random.default_rng(args.seed)
     tmp = Path(tempfile.mkdtemp(prefix="surrogate_vs_drake_"))
@@ -94,52 +141,78 @@ def simulate(args) -> dict:
         scen = LoadScenario(data=json.dumps({
             "problem": str(prob_path), "block": {"static_friction": args.plant_block_friction,
                                                  "dynamic_friction": args.plant_block_friction}}))
+        spec = ResolveStationSpec(scen, problem=problem)
+        pushes = episode_pushes(spec.task, min(args.pushes_per_episode, args.pushes - len(records)), rng, args)
+        if not pushes:
+            raise RuntimeError(f"episode {episode}: the sampler found no push")
         w0 = time.perf_counter()
-        sim = ArmPushSim(scen, controller={"return_home": not args.no_home})
+        diagram = MakeRearrangementDiagram(scen, spec=spec, plan=plan_of(pushes),
+                                           controller={"return_home": not args.no_home})
+        simulator = Simulator(diagram)
+        simulator.set_target_realtime_rate(0.0)
         build_s = time.perf_counter() - w0
-        sim.settle(0.3)
-        sampler = PushSampler(problem)
-        n = problem.num_blocks
+        context = simulator.get_mutable_context()
+        plant = diagram.GetSubsystemByName("station").GetSubsystemByName("plant")
+        bodies = [plant.GetBodyByName(f"block_{b.id}") for b in problem.blocks]
+        # The player decides its first push from the estimate at t = 0 (ground truth): the
+        # state before push 0. Before push k > 0: what push k - 1's record observed.
+        initial = spec.to_problem(np.asarray(diagram.GetOutputPort("block_poses").Eval(context)).reshape(-1, 3))
+        heights, walls = {}, {}
+        clock = {"wall": time.perf_counter()}
+
+        def on_push(loop):
+            # Called at most one chunk (0.1 s) after the record closed, i.e. at the end of the
+            # settle before the next push is far along its approach.
+            pctx = plant.GetMyContextFromRoot(context)
+            z = max(float(plant.EvalBodyPoseInWorld(pctx, b).translation()[2]) for b in bodies)
+            now = time.perf_counter()
+            for r in loop.records:
+                if r.finished and r.index not in heights:
+                    heights[r.index], walls[r.index] = z, now - clock["wall"]
+                    clock["wall"] = now
+                    if r.fault:
+                        print(f"push {ep_first + r.index}: aborted {r.fault} {r.detail}", file=sys.stderr,
+                              flush=True)
+                    else:
+                        prev = loop.records[r.index - 1].observed if r.index > 0 else initial
+                        moved = int((np.hypot(*(r.observed - prev)[:, :2].T) > MOVE_POS_MM).sum())
+                        p = pushes[r.index]
+                        print(f"[{now - t_start:7.1f} s] ep {episode} push {r.index + 1}/{len(pushes)} (run total "
+                              f"{len(records) + r.index + 1}/{args.pushes}): block {p.block} dir {p.direction} "
+                              f"travel {p.max_distance:.1f} mm, {moved} blocks moved, sim "
+                              f"{r.t_end_s - r.t_sent_s:.2f} s in {walls[r.index]:.1f} s wall",
+                              file=sys.stderr, flush=True)
+
+        ep_first = push_id
+        outcome = SimulateRearrangement(diagram, simulator, max_sim_s=30.0 * len(pushes) + 5.0, on_push=on_push)
+        push_id += len(pushes)
         ep = {"episode": episode, "build_wall_s": round(build_s, 3), "pushes": 0, "faults": 0,
-              "sim_s": 0.0, "wall_s": 0.0}
-        tries = 0
-        while ep["pushes"] < args.pushes_per_episode and len(records) < args.pushes and tries < 200:
-            tries += 1
-            before = sim.block_state()
-            push = sampler.sample(before, np.zeros(n, bool), before.copy(), rng, greedy=False,
-                                  greedy_distance=0.0, random_distance=float(rng.uniform(args.min_travel,
-                                                                                         args.max_travel)))
-            if push is None:
-                continue
-            cmd = PushCommand(id=push_id, start_xy_m=(push.start[0] * sim.mpu, push.start[1] * sim.mpu),
-                              direction=push.direction, distance_m=push.max_distance * sim.mpu)
-            push_id += 1
-            t0, w0 = sim.time_s, time.perf_counter()
-            st = sim.execute(cmd, t_max_s=30.0)
-            sim.settle(0.1)
-            dt, dw = sim.time_s - t0, time.perf_counter() - w0
-            after = sim.block_state()
-            heights = sim.block_heights_m()
+              "sim_s": 0.0, "wall_s": 0.0, "end": outcome.status.reason or outcome.status.mode}
+        before = initial
+        recs = outcome.loop.records
+        for i, r in enumerate(recs):
+            if not r.finished:
+                print(f"push {ep_first + r.index}: not finished ({outcome.status.reason})", file=sys.stderr, flush=True)
+                break
+            after = np.asarray(r.observed, dtype=np.float64)
+            push = pushes[r.index]
+            t_next = recs[i + 1].t_sent_s if i + 1 < len(recs) else outcome.status.time_s
+            dt, dw = t_next - r.t_sent_s, walls.get(r.index, math.nan)
             rec = {"episode": episode, "problem": prob_path.name, "start": list(push.start[:2]),
                    "direction": list(push.direction), "distance": push.max_distance, "block": push.block,
-                   "mode": st.mode, "fault": st.fault, "retries": st.retries,
+                   "mode": "aborted" if r.fault else "done", "fault": r.fault, "retries": r.retries,
                    "before": before.round(5).tolist(), "after": after.round(5).tolist(),
-                   "max_height_m": float(heights.max()), "sim_s": round(dt, 3), "wall_s": round(dw, 3)}
+                   "max_height_m": heights.get(r.index, math.nan), "sim_s": round(dt, 3), "wall_s": round(dw, 3)}
+            before = after
             ep["sim_s"] += dt
             ep["wall_s"] += dw
-            if st.mode != "done":
+            if r.fault:
                 ep["faults"] += 1
                 rec["skipped"] = True
                 records.append(rec) if args.keep_faults else None
-                print(f"push {push_id - 1}: {st.mode} {st.fault} {st.detail}", file=sys.stderr, flush=True)
                 continue
             records.append(rec)
             ep["pushes"] += 1
-            moved = np.hypot(*(after - before)[:, :2].T)
-            print(f"[{time.perf_counter() - t_start:7.1f} s] ep {episode} push {len(records)}/{args.pushes}: "
-                  f"block {push.block} dir {push.direction} travel {push.max_distance:.1f} mm, "
-                  f"{int((moved > MOVE_POS_MM).sum())} blocks moved, sim {dt:.2f} s in {dw:.1f} s wall",
-                  file=sys.stderr, flush=True)
         ep["sim_s"], ep["wall_s"] = round(ep["sim_s"], 3), round(ep["wall_s"], 2)
         episodes.append(ep)
         episode += 1

@@ -228,3 +228,21 @@ def test_params_and_controller_plant_from_spec():
     assert np.allclose(X.translation(), spec.arm_base_xyz_m)
     assert RollPitchYaw(X.rotation()).yaw_angle() == pytest.approx(spec.arm_base_yaw_rad)
     assert np.allclose(plant.GetDefaultPositions(), spec.home_positions_rad)
+
+
+def test_zero_length_lines_plan_without_crashing():
+    # A zero-length push and a lift from the safe height used to divide 0 by 0 and hand IK a
+    # NaN target, which aborts the process inside Drake.
+    from rearrange_drake.robot.systems.push_motion import PushMotionPlanner
+
+    params = PushControllerParams()
+    planner = PushMotionPlanner(MakeArmControllerPlant(), params)
+    q = np.array(params.home_positions_rad)
+    traj = planner.plan_push(0.0, q, (0.0, 0.0), (1.0, 0.0), 0.0)
+    t0, t1 = traj.phase_interval("push")
+    tip0 = planner.tip_pose(traj.value(t0)).translation()
+    tip1 = planner.tip_pose(traj.value(t1)).translation()
+    assert np.linalg.norm(tip1 - tip0) < 1e-3  # no travel
+    assert np.all(np.isfinite(traj.end_positions_rad))
+    lift = planner.plan_lift_and_home(0.0, traj.end_positions_rad, False)
+    assert np.allclose(lift.end_positions_rad, traj.end_positions_rad)

@@ -27,8 +27,13 @@ def test_sim_runs_plan_writes_errors_and_recording(smoke_plan, tmp_path, monkeyp
     assert rc == 0
     plan = json.loads(smoke_plan.read_text())
     rep = json.loads(out.read_text())
-    assert rep["pushes"] == len(plan["pushes"]) >= 1
+    assert rep["pushes_sent"] == len(plan["pushes"]) == len(rep["pushes"]) >= 1
     assert rep["pushes_done"] == len(plan["pushes"]) and rep["pushes_aborted"] == 0
+    # the pushes were sent as planned (problem units), one after another
+    for sent, planned in zip(rep["pushes"], plan["pushes"]):
+        assert sent["kind"] == "plan" and sent["fault"] == ""
+        assert np.allclose(sent["start"], planned["start"], atol=1e-5)
+        assert sent["distance"] == pytest.approx(planned["distance"], abs=1e-5)
     assert rep["sim_time_s"] > 0 and rep["real_time_rate"] > 0
     assert [b["id"] for b in rep["blocks"]] == [0, 1, 2, 3]
     # the arm did what the surrogate predicted, to within a few mm

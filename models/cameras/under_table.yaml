@@ -1,4 +1,4 @@
-# Camera file for `rearrange estimate IMAGE --camera under_table.yaml` (rearrange_drake.perception.camera_model).
+# Camera file for `rearrange estimate IMAGE --camera under_table.yaml` (rearrange_drake.robot.perception.camera_model).
 # The simulated default `under_table` camera: 640 x 480, 40 deg vertical field of view, below the table top (z = 0), looking straight up: it reads the blocks' bottom tags.
 # Intrinsics are in OpenCV's convention (integer pixel = pixel centre) and describe the images that
 # Drake's VTK renderer makes for this camera (principal point 0.5 px up-left of CameraConfig's).

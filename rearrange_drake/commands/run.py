@@ -106,9 +106,11 @@ class ProgressLine:
             print(file=self.stream, flush=True)
 
 
-def execute(args, scenario, *, plan=None, spec=None, header: dict) -> tuple[int, dict]:
+def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
     """Build the diagram for ``scenario`` (closed loop, or ``plan`` replayed), run it with the
-    command's options, write ``--out`` / ``--record``, print the summary; returns (exit code, log)."""
+    command's options (``meshcat``, ``record``, ``out``, ``quiet``) and write ``--out`` (after
+    every push and at the end) and ``--record``. ``extend(log, outcome, diagram, context)`` may
+    add to the final log. Returns (RunOutcome, log)."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
     from ..core.files import write_bytes_atomic, write_json_atomic
@@ -159,6 +161,8 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict) -> tuple[int,
     finally:
         progress.close()
     log = run_report(spec, outcome, header=header)
+    if extend is not None:
+        extend(log, outcome, diagram, simulator.get_context())
     if args.out is not None:
         write_json_atomic(log, args.out)
     if viz is not None and args.record is not None:
@@ -167,10 +171,7 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict) -> tuple[int,
         write_bytes_atomic(meshcat.StaticHtml().encode("utf-8"), args.record)
         if not args.quiet:
             print(f"wrote {args.record}", file=sys.stderr, flush=True)
-    _print_summary(log, spec)
-    if outcome.interrupted:
-        return 130, log
-    return (0 if log["solved"] else 1), log
+    return outcome, log
 
 
 def _print_summary(log: dict, spec) -> None:
@@ -201,8 +202,11 @@ def cmd_run(args) -> int:
     spec = ResolveStationSpec(scenario)
     header["problem"] = spec.problem.name
     header["problem_file"] = str(spec.problem.source)
-    code, _ = execute(args, scenario, spec=spec, header=header)
-    return code
+    outcome, log = execute(args, scenario, spec=spec, header=header)
+    _print_summary(log, spec)
+    if outcome.interrupted:
+        return 130
+    return 0 if log["solved"] else 1
 
 
 __all__ = ["cmd_run", "configure", "execute", "register"]

@@ -23,130 +23,11 @@ from .errors import ProblemError
 from .files import read_yaml
 from .goal_groups import resolve_goals
 from .initial_states import check_state, make_initial_state
+from .yaml_nodes import YamlNode, pose_array, typename
 from .problem import (KNOWN_LENGTH_UNITS, Block, GoalSpec, InitialSpec, PlannerParams, Problem, Pusher,
                       SurrogateParams, Units, Workspace, check_planner_value)
 
 
-class _Node:
-    """Typed access to a YAML mapping with key paths for error messages."""
-
-    def __init__(self, data: Any, source: str, path: str):
-        self.data = data
-        self.source = source
-        self.path = path
-
-    def fail(self, key: str, message: str) -> ProblemError:
-        return ProblemError(self.source, self._join(key), message)
-
-    def _join(self, key: str) -> str:
-        if not key:
-            return self.path or "(top level)"
-        if key.startswith("["):
-            return f"{self.path}{key}"
-        return f"{self.path}.{key}" if self.path else key
-
-    def require_mapping(self) -> "_Node":
-        if not isinstance(self.data, dict):
-            raise ProblemError(self.source, self.path or "(top level)",
-                               f"must be a mapping, got {_typename(self.data)}")
-        return self
-
-    def check_keys(self, allowed: set[str], required: set[str] = frozenset()) -> None:
-        self.require_mapping()
-        for k in self.data:
-            if not isinstance(k, str) or k not in allowed:
-                raise self.fail(str(k), f"unknown key (allowed: {', '.join(sorted(allowed))})")
-        for k in sorted(required):
-            if k not in self.data:
-                raise self.fail(k, "missing required key")
-
-    def has(self, key: str) -> bool:
-        return isinstance(self.data, dict) and key in self.data
-
-    def child(self, key: str) -> "_Node":
-        return _Node(self.data.get(key), self.source, self._join(key))
-
-    def items(self) -> list["_Node"]:
-        if not isinstance(self.data, list):
-            raise ProblemError(self.source, self.path, f"must be a list, got {_typename(self.data)}")
-        return [_Node(v, self.source, f"{self.path}[{i}]") for i, v in enumerate(self.data)]
-
-    def number(self, key: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False,
-               lo: float | None = None, hi: float | None = None) -> float:
-        if not self.has(key):
-            if default is ...:
-                raise self.fail(key, "missing required key")
-            return default
-        v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.fail(key, f"must be a finite number, got {v!r}")
-        v = float(v)
-        if positive and v <= 0:
-            raise self.fail(key, f"must be > 0, got {v:g}")
-        if nonneg and v < 0:
-            raise self.fail(key, f"must be >= 0, got {v:g}")
-        if lo is not None and v < lo:
-            raise self.fail(key, f"must be >= {lo:g}, got {v:g}")
-        if hi is not None and v > hi:
-            raise self.fail(key, f"must be <= {hi:g}, got {v:g}")
-        return v
-
-    def integer(self, key: str, default: Any = ..., *, lo: int | None = None) -> int:
-        if not self.has(key):
-            if default is ...:
-                raise self.fail(key, "missing required key")
-            return default
-        v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise self.fail(key, f"must be an integer, got {v!r}")
-        if lo is not None and v < lo:
-            raise self.fail(key, f"must be >= {lo}, got {v}")
-        return v
-
-    def string(self, key: str, default: Any = ..., *, choices: tuple[str, ...] | None = None) -> str:
-        if not self.has(key):
-            if default is ...:
-                raise self.fail(key, "missing required key")
-            return default
-        v = self.data[key]
-        if not isinstance(v, str):
-            raise self.fail(key, f"must be a string, got {v!r}")
-        if choices is not None and v not in choices:
-            raise self.fail(key, f"must be one of {', '.join(choices)}, got {v!r}")
-        return v
-
-    def vector(self, key: str, length: int, default: Any = ...) -> tuple[float, ...]:
-        if not self.has(key):
-            if default is ...:
-                raise self.fail(key, "missing required key")
-            return default
-        v = self.data[key]
-        if (not isinstance(v, list) or len(v) != length
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)):
-            raise self.fail(key, f"must be a list of {length} numbers, got {v!r}")
-        return tuple(float(x) for x in v)
-
-
-def _typename(v: Any) -> str:
-    return {dict: "a mapping", list: "a list", str: "a string", type(None): "nothing"}.get(type(v), type(v).__name__)
-
-
-def _pose_array(node: _Node, key: str, rows: int, angle_scale: float) -> np.ndarray:
-    items = node.child(key).items()
-    if rows >= 0 and len(items) != rows:
-        raise node.fail(key, f"must have {rows} poses, got {len(items)}")
-    out = np.zeros((len(items), 3))
-    for i, item in enumerate(items):
-        v = item.data
-        if (not isinstance(v, list) or len(v) not in (2, 3)
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)):
-            raise ProblemError(item.source, item.path, f"must be [x, y] or [x, y, theta], got {v!r}")
-        out[i, :len(v)] = v
-    out[:, 2] *= angle_scale
-    return out
-
-
-# --------------------------------------------------------------------------- loading
 def library_names() -> list[str]:
     """Names of the problems in the library, sorted."""
     d = library_dir()
@@ -178,7 +59,7 @@ def load_problem(name_or_path: str) -> Problem:
 
 def parse_problem(data: Any, *, source: str = "<problem>", default_name: str = "problem") -> Problem:
     """Validate a problem given as plain data (the parsed YAML mapping)."""
-    root = _Node(data, source, "")
+    root = YamlNode(data, source, "")
     root.check_keys({"name", "description", "units", "workspace", "pusher", "blocks", "initial",
                      "goals", "planner", "surrogate"},
                     {"units", "workspace", "pusher", "blocks", "initial", "goals"})
@@ -250,7 +131,7 @@ def _probe_state(problem: Problem) -> np.ndarray:
     return make_initial_state(problem, np.random.default_rng(0))
 
 
-def _parse_blocks(bn: _Node, ws: Workspace) -> tuple[Block, ...]:
+def _parse_blocks(bn: YamlNode, ws: Workspace) -> tuple[Block, ...]:
     bn.check_keys({"size", "symmetry", "classes", "list"})
     size = bn.vector("size", 2, (4.0, 4.0))
     if min(size) <= 0:
@@ -284,7 +165,7 @@ def _parse_blocks(bn: _Node, ws: Workspace) -> tuple[Block, ...]:
     return tuple(out)
 
 
-def _parse_region(node: _Node, key: str, ws: Workspace) -> tuple[float, float, float, float]:
+def _parse_region(node: YamlNode, key: str, ws: Workspace) -> tuple[float, float, float, float]:
     if node.has(key) and node.data[key] == "inner":
         return ws.inner_bounds
     r = node.vector(key, 4)
@@ -297,17 +178,17 @@ def _parse_region(node: _Node, key: str, ws: Workspace) -> tuple[float, float, f
     return r
 
 
-def _parse_initial(node: _Node, n: int, ascale: float, ws: Workspace, blocks) -> InitialSpec:
+def _parse_initial(node: YamlNode, n: int, ascale: float, ws: Workspace, blocks) -> InitialSpec:
     node.check_keys({"poses", "random", "packed"})
     modes = [k for k in ("poses", "random", "packed") if node.has(k)]
     if len(modes) != 1:
         raise node.fail("", "give exactly one of 'poses', 'random' or 'packed'")
     mode = modes[0]
     if mode == "poses":
-        return InitialSpec("poses", poses=_pose_array(node, "poses", n, ascale))
+        return InitialSpec("poses", poses=pose_array(node, "poses", n, ascale))
     sub = node.child(mode)
     if sub.data is None:
-        sub = _Node({}, sub.source, sub.path)
+        sub = YamlNode({}, sub.source, sub.path)
     if mode == "random":
         sub.check_keys({"region", "packing_factor", "max_attempts", "class_regions"})
         if sub.has("region") and sub.has("packing_factor"):
@@ -326,12 +207,12 @@ def _parse_initial(node: _Node, n: int, ascale: float, ws: Workspace, blocks) ->
     return InitialSpec("packed", region=region, gap=sub.number("gap", 0.0, nonneg=True))
 
 
-def _parse_class_regions(node: _Node, ws: Workspace, blocks) -> dict[str, tuple[float, float, float, float]]:
+def _parse_class_regions(node: YamlNode, ws: Workspace, blocks) -> dict[str, tuple[float, float, float, float]]:
     """``class_regions``: a non-empty mapping of existing class names to regions."""
     if not isinstance(node.data, dict) or not node.data:
         raise ProblemError(node.source, node.path,
                            f"must be a non-empty mapping of class name to [xmin, xmax, ymin, ymax], "
-                           f"got {_typename(node.data)}")
+                           f"got {typename(node.data)}")
     classes = {b.cls for b in blocks}
     out = {}
     for name in node.data:
@@ -341,7 +222,7 @@ def _parse_class_regions(node: _Node, ws: Workspace, blocks) -> dict[str, tuple[
     return out
 
 
-def _parse_goals(node: _Node, blocks, ascale: float, ws: Workspace) -> tuple[GoalSpec, ...]:
+def _parse_goals(node: YamlNode, blocks, ascale: float, ws: Workspace) -> tuple[GoalSpec, ...]:
     classes = {b.cls for b in blocks}
     out = []
     items = node.items()
@@ -375,7 +256,7 @@ def _parse_goals(node: _Node, blocks, ascale: float, ws: Workspace) -> tuple[Goa
                 value = tuple(value)
             else:
                 value = sel.vector("nearest_to", 2)
-        points = _pose_array(item, "points", -1, ascale)
+        points = pose_array(item, "points", -1, ascale)
         if len(points) == 0:
             raise item.fail("points", "no goal points")
         xmin, xmax, ymin, ymax = ws.bounds
@@ -403,7 +284,7 @@ def _parse_goals(node: _Node, blocks, ascale: float, ws: Workspace) -> tuple[Goa
     return tuple(out)
 
 
-def _parse_planner(node: _Node) -> PlannerParams:
+def _parse_planner(node: YamlNode) -> PlannerParams:
     """``planner``: any of the :class:`PlannerParams` fields, each checked by
     :func:`~rearrange_drake.core.problem.check_planner_value`; numbers are stored as floats."""
     keys = [f.name for f in fields(PlannerParams)]
@@ -421,7 +302,7 @@ def _parse_planner(node: _Node) -> PlannerParams:
     return PlannerParams(**values)
 
 
-def _parse_surrogate(node: _Node) -> SurrogateParams:
+def _parse_surrogate(node: YamlNode) -> SurrogateParams:
     node.check_keys({"pusher_friction", "block_friction", "step", "iterations"})
     d = SurrogateParams()
     return SurrogateParams(

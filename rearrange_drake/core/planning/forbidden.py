@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry import wrap_angle
 from ..problem import Task
 from .actions import Push
 
@@ -22,8 +23,7 @@ def pose_errors(task: Task, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, n
     b = np.asarray(b, dtype=np.float64)
     pos = np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1])
     period = np.array([2 * math.pi / max(1, int(blk.symmetry)) for blk in task.problem.blocks])
-    d = a[:, 2] - b[:, 2]
-    yaw = np.abs(d - period * np.floor(d / period + 0.5))
+    yaw = np.abs(wrap_angle(a[:, 2] - b[:, 2], period))
     return pos, yaw
 
 

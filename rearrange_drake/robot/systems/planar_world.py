@@ -7,13 +7,14 @@ without the arm or the Drake plant: each new command is rolled out in full on a 
 executes), takes ``push_duration_s`` of simulated time, and the blocks are observed every
 ``period_s`` with Gaussian noise. Blocks may go anywhere on the table (the planner's region
 rules do not bind the world). Faults for tests: pushes ``unreachable(command)`` says the arm
-cannot do are aborted; blocks in ``hidden`` are never observed; ``teleport`` moves blocks at
-a given time (e.g. off the table).
+cannot do are aborted; blocks in ``hidden`` are not observed (never, or during given time
+intervals); ``teleport`` moves blocks at a given time (e.g. off the table).
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, replace
 from typing import Callable
 
@@ -60,6 +61,13 @@ class PlanarPushWorld(LeafSystem):
     converts commands (SI) and estimates (SI); ``table_xy_bounds_m`` bounds where blocks and
     pusher may go; ``noise_m`` / ``noise_rad``: standard deviation of the observation noise;
     ``seed`` seeds the noise (frame k uses ``[seed, k]``).
+
+    Fault injection: ``unreachable(command) -> bool``: the push is aborted (fault
+    ``unreachable``) without moving anything. ``hidden``: block ids that are never observed
+    (an iterable), or a mapping block id -> ``(t_start, t_end)`` (or a list of such intervals;
+    ``t_end`` may be ``math.inf``) of simulated seconds during which the block is not observed
+    (its estimate keeps the last observed pose). ``teleport``: ``(t, {block id: [x, y, theta]})``
+    moves the blocks (problem units) once, at the first update at or after ``t``.
     """
 
     def __init__(self, *, task, meters_per_unit: float, table_xy_bounds_m, engine: str = "quasistatic",
@@ -76,7 +84,7 @@ class PlanarPushWorld(LeafSystem):
         self.noise = (float(noise_m) / self.mpu, float(noise_rad))
         self.seed = int(seed)
         self.unreachable = unreachable
-        self.hidden = {int(b) for b in hidden}
+        self.hidden = _hidden_intervals(hidden)
         self.teleport = teleport
         self.ids = np.array([b.id for b in task.problem.blocks], dtype=int)
         self._cmd = self.DeclareAbstractInputPort("push_command", AbstractValue.Make(NO_COMMAND))
@@ -99,6 +107,10 @@ class PlanarPushWorld(LeafSystem):
 
     def warmup(self) -> float:
         return self.engine.warmup()
+
+    def is_hidden(self, block_id: int, t: float) -> bool:
+        """Block ``block_id`` is not observed at simulated time ``t`` (see ``hidden``)."""
+        return any(t0 <= t < t1 for t0, t1 in self.hidden.get(int(block_id), ()))
 
     def _update(self, context, state):
         w = self._get(context)
@@ -140,13 +152,29 @@ class PlanarPushWorld(LeafSystem):
         rng = np.random.default_rng([self.seed, w.frame])
         noisy = w.state + np.column_stack([rng.normal(0, self.noise[0], (len(w.state), 2)),
                                            rng.normal(0, self.noise[1], len(w.state))]) if any(self.noise) else w.state
-        seen = np.array([b not in self.hidden for b in self.ids])
+        seen = np.array([not self.is_hidden(int(b), t) for b in self.ids])
         poses = np.where(seen[:, None], np.column_stack([noisy[:, :2] * self.mpu, noisy[:, 2]]), prev.poses)
         last = np.where(seen, t, prev.last_seen_s)
         return EstimatedPoses(ids=self.ids, poses=poses, last_seen_s=last, seen_now=seen, time_s=t)
 
 
-
+def _hidden_intervals(hidden) -> dict[int, tuple[tuple[float, float], ...]]:
+    """``hidden`` as block id -> intervals [t_start, t_end) of simulated seconds."""
+    if not isinstance(hidden, dict):
+        return {int(b): ((-math.inf, math.inf),) for b in hidden}
+    out = {}
+    for block, spans in hidden.items():
+        spans = list(spans)
+        if len(spans) == 2 and all(isinstance(v, numbers.Real) for v in spans):
+            spans = [spans]  # one (t_start, t_end) pair
+        intervals = []
+        for span in spans:
+            t0, t1 = (float(v) for v in span)
+            if not t0 <= t1:
+                raise ValueError(f"hidden interval of block {block} must have t_start <= t_end, got {span!r}")
+            intervals.append((t0, t1))
+        out[int(block)] = tuple(intervals)
+    return out
 
 
 def RunPlanarLoop(loop, world: PlanarPushWorld, *, max_sim_s: float = 1e9, chunk_s: float = 1.0):
@@ -174,4 +202,6 @@ def RunPlanarLoop(loop, world: PlanarPushWorld, *, max_sim_s: float = 1e9, chunk
         simulator.AdvanceTo(min(context.get_time() + chunk_s, max_sim_s))
     return (status, loop.get_loop_state(loop_ctx), world.true_state(world.GetMyContextFromRoot(context)),
             context.get_time())
+
+
 __all__ = ["PlanarPushWorld", "RunPlanarLoop"]

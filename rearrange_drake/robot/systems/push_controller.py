@@ -145,10 +145,7 @@ def MakeArmControllerPlant(spec: "StationSpec | None" = None) -> MultibodyPlant:
     if spec is None:
         am.AddArm(plant)
     else:
-        am.AddArm(plant, base_xyz_m=spec.arm_base_xyz_m, base_yaw_rad=spec.arm_base_yaw_rad,
-                  home_positions_rad=spec.home_positions_rad, fence_width_m=spec.fence_width_m,
-                  fence_thickness_m=spec.fence_thickness_m, fence_height_m=spec.fence_height_m,
-                  tool_length_m=spec.tool_length_m)
+        am.AddArm(plant, **spec.arm_kwargs)
     plant.Finalize()
     return plant
 

@@ -260,6 +260,9 @@ class PushMotionPlanner:
         every ``knot_spacing_m`` (each seeded by the previous, the first by ``q_start``),
         timed by :func:`TrapezoidalTimes` (``accel_m_per_s2``, cruise ``speed_m_per_s``)."""
         L = float(np.linalg.norm(np.asarray(p1) - np.asarray(p0)))
+        if L < 1e-9:  # nothing to travel (a zero-length push, a lift from the safe height):
+            # one knot at the start posture, which is already at p0 = p1
+            return np.array([1e-3]), np.asarray(q_start, dtype=float)[None, :].copy()
         n = max(1, int(math.ceil(L / self.params.knot_spacing_m)))
         time_at = TrapezoidalTimes(L, speed_m_per_s, self.params.accel_m_per_s2)
         q, ts, qs = np.asarray(q_start), [], []

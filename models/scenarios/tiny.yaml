@@ -1,0 +1,44 @@
+# Tiny closed-loop scenario: 2 one-inch blocks, each a push or two from its goal
+# (models/problems/tiny-2.yaml), in the smoke scenario's station (default arm, 2 ms lagged
+# plant, the camera under the table). For tests and the closed-loop tutorial:
+# `rearrange run tiny --estimator ground_truth` solves it in a few pushes.
+problem: ../problems/tiny-2.yaml
+seed: 0
+block:
+  mass_kg: 0.03
+  # explicit, so that the plant does not follow the problem's surrogate friction (the
+  # surrogate was compared against this plant: benchmarks/surrogate_vs_drake.md)
+  static_friction: 0.3
+  dynamic_friction: 0.3
+  hydroelastic_modulus_pa: 5.0e+6
+  hunt_crossley_dissipation_s_per_m: 5.0
+pusher:
+  return_home: false  # straight from one push to the next (the closed loop needs no home)
+plant_config:
+  time_step: 0.002
+  discrete_contact_approximation: lagged
+  contact_model: hydroelastic_with_fallback
+cameras:
+  under_table:
+    name: under_table
+    width: 640
+    height: 480
+    focal: !FovDegrees {y: 40.0}
+    X_PB:
+      translation: [0.0, 0.0, -0.481]  # 0.481 m below the table top, looking straight up (+z)
+      rotation: !Rpy {deg: [0.0, 0.0, 0.0]}
+    renderer_name: perception_vtk
+    renderer_class: RenderEngineVtk
+    background: {rgba: [0.3, 0.3, 0.3, 1.0]}
+    fps: 10.0
+    rgb: true
+    depth: false
+estimator: ground_truth
+simulator_config:
+  # Drake's SimulatorConfig, for ApplySimulatorConfig: 0 = as fast as possible
+  # (`rearrange sim --realtime-rate` overrides it).
+  target_realtime_rate: 0.0
+  publish_every_time_step: false
+closed_loop:
+  replan_time_s: 2.0
+  max_sim_time_s: 120.0  # a few pushes take about 10 s of simulated time

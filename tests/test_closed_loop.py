@@ -1,0 +1,350 @@
+"""The closed loop: the Replanner's decisions, the planner system against the planar stand-in
+world (solving, and every fault path provoked), and one short closed loop in the Drake
+station. Long runs (many blocks, many seeds) are benchmarks, not tests."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from conftest import make_problem
+from rearrange_drake.core.data_paths import models_dir
+from rearrange_drake.core.goals import Goals
+from rearrange_drake.core.planning.forbidden import SAME_DIRECTION_RAD, Forbidden, pose_errors
+from rearrange_drake.core.planning.replanning import LoopMemory, Replanner, ReplanSettings
+from rearrange_drake.core.problem_file import load_problem
+from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig
+from rearrange_drake.robot.systems.planar_world import PlanarPushWorld, RunPlanarLoop
+from rearrange_drake.robot.systems.rearrangement_planner import RearrangementPlanner
+
+SMOKE_PROBLEM = str(models_dir() / "problems" / "smoke-4.yaml")
+TINY_PROBLEM = str(models_dir() / "problems" / "tiny-2.yaml")
+
+
+def table_bounds_m(problem, band_factor: float = 3.0):
+    """The workspace grown by ``band_factor`` out-of-bounds bands on every side, in metres."""
+    mpu = problem.units.meters_per_unit
+    x0, x1, y0, y1 = problem.workspace.bounds
+    m = problem.workspace.out_of_bounds * band_factor
+    return ((x0 - m) * mpu, (x1 + m) * mpu, (y0 - m) * mpu, (y1 + m) * mpu)
+
+
+def run_planar(task, *, config=None, seed=0, noise_m=0.0002, max_sim_s=2000.0, **world_kwargs):
+    """The planner system closed on the planar world: (status, LoopState, true final state, sim s)."""
+    problem = task.problem
+    mpu = problem.units.meters_per_unit
+    table = table_bounds_m(problem)
+    config = config or ClosedLoopConfig(first_plan_time_s=5.0, replan_time_s=2.0)
+    planner = RearrangementPlanner(task=task, meters_per_unit=mpu, table_xy_bounds_m=table, config=config, seed=seed)
+    world = PlanarPushWorld(task=task, meters_per_unit=mpu, table_xy_bounds_m=table, noise_m=noise_m, seed=seed,
+                            **world_kwargs)
+    planner.warmup()
+    return RunPlanarLoop(planner, world, max_sim_s=max_sim_s)
+
+
+def small_paper_problem(**kwargs):
+    """Four blocks of two classes in a 40 x 40 unit workspace (paper units, 6.35 mm)."""
+    return make_problem([{"name": "red", "count": 2}, {"name": "blue", "count": 2}],
+                        [{"blocks": {"class": "red"}, "type": "euclidean", "points": [[9, 9, 0]],
+                          "weights": [1, 1, 0], "tolerance": 6},
+                         {"blocks": {"class": "blue"}, "type": "euclidean", "points": [[-9, -9, 0]],
+                          "weights": [1, 1, 0], "tolerance": 6}], **kwargs)
+
+
+# --------------------------------------------------------------------------- solving
+def test_planner_system_solves_smoke_on_the_planar_world():
+    task = load_problem(SMOKE_PROBLEM).make_task(0)
+    status, loop, final, t = run_planar(task)
+    assert status.mode == "solved", status.reason
+    assert Goals(task).is_terminal(final)
+    assert status.objects_at_goal == status.num_objects == 4
+    assert status.pushes_sent == len(loop.records) == status.pushes_done
+    assert status.replans >= 1 and t < 2000
+    assert loop.records[0].kind == "replan"  # the first plan
+    assert {r.kind for r in loop.records} <= {"follow", "repair", "replan"}
+    done = [r for r in loop.records if r.finished]
+    assert len(done) == len(loop.records)
+    # the surrogate world executes what the surrogate predicted, up to the observation noise
+    assert np.median([r.error_max_m for r in done]) < 0.002
+    assert loop.records[-1].objects_at_goal == 4
+
+
+def test_planner_system_solves_a_paper_unit_problem():
+    task = small_paper_problem(initial={"random": {"region": "inner"}}).make_task(3)
+    status, loop, final, _ = run_planar(task, noise_m=0.0005)
+    assert status.mode == "solved", status.reason
+    assert Goals(task).is_terminal(final)
+    assert status.objects_at_goal == 4
+
+
+# --------------------------------------------------------------------------- fault paths
+def _same_push(a, b, half_side):
+    """Commands a and b (SI) are the same push in the Forbidden sense."""
+    d = math.hypot(a.start_xy_m[0] - b.start_xy_m[0], a.start_xy_m[1] - b.start_xy_m[1])
+    cos = a.direction[0] * b.direction[0] + a.direction[1] * b.direction[1]
+    return d <= half_side and cos > math.cos(SAME_DIRECTION_RAD)
+
+
+def test_an_aborted_push_is_not_sent_again_from_the_same_state():
+    task = load_problem(SMOKE_PROBLEM).make_task(0)
+    half_side = 0.5 * float(task.problem.block_sizes.min()) * task.problem.units.meters_per_unit
+    refused = []
+
+    def unreachable(cmd):
+        # the arm cannot do the first push, nor anything the same from (near) the same spot
+        if not refused:
+            refused.append(cmd)
+        return _same_push(cmd, refused[0], half_side)
+
+    status, loop, final, _ = run_planar(task, unreachable=unreachable)
+    first, second = loop.records[0], loop.records[1]
+    assert first.fault == "unreachable"
+    assert not _same_push(second.command, first.command, half_side)
+    assert (second.start[:2] != first.start[:2]) or (second.direction != first.direction)
+    assert status.mode == "solved", status.reason
+    assert Goals(task).is_terminal(final)
+    assert status.pushes_aborted >= 1
+
+
+def test_a_block_hidden_for_a_while_keeps_its_last_estimate():
+    task = load_problem(SMOKE_PROBLEM).make_task(0)
+    hide = (3.0, 12.0)  # well under max_unseen_s
+    status, loop, final, _ = run_planar(task, hidden={2: hide})
+    assert status.mode == "solved", status.reason
+    assert Goals(task).is_terminal(final)
+    # pushes went on while block 2 was hidden; its observed pose stood still (the last
+    # estimate) while the other blocks' noisy observations changed from push to push
+    inside = [r for r in loop.records if hide[0] + 0.2 < r.t_end_s < hide[1] - 0.2]
+    assert len(inside) >= 2
+    a, b = inside[0].observed, inside[-1].observed
+    np.testing.assert_array_equal(a[2], b[2])
+    assert np.any(a[[0, 1, 3]] != b[[0, 1, 3]])
+
+
+def test_a_block_never_seen_fails_naming_it():
+    task = load_problem(SMOKE_PROBLEM).make_task(0)
+    cfg = ClosedLoopConfig(first_estimate_timeout_s=1.0)
+    status, loop, _, t = run_planar(task, config=cfg, hidden=[3])
+    assert status.mode == "failed"
+    assert "block 3 never seen" in status.reason
+    assert status.pushes_sent == 0 and t < 5
+
+
+def test_a_block_teleported_off_the_table_fails_naming_it():
+    task = load_problem(SMOKE_PROBLEM).make_task(0)
+    off = [1.0 / task.problem.units.meters_per_unit, 0.0, 0.0]  # 1 m right of the table centre
+    status, loop, _, t = run_planar(task, teleport=(4.0, {1: off}))
+    assert status.mode == "failed"
+    assert status.reason.startswith("block 1 left the table"), status.reason
+    assert 4.0 <= t < 10 and status.pushes_sent >= 1
+
+
+def test_a_block_unseen_too_long_fails_naming_it():
+    task = load_problem(SMOKE_PROBLEM).make_task(0)
+    cfg = ClosedLoopConfig(max_unseen_s=3.0)
+    status, loop, _, t = run_planar(task, config=cfg, hidden={0: (2.0, math.inf)})
+    assert status.mode == "failed"
+    assert status.reason.startswith("block 0 not seen for"), status.reason
+    assert 5.0 <= t < 10
+
+
+def test_unreachable_goals_fail_with_the_stall_reason():
+    # red's goal lies in the out-of-bounds band, where no push may leave a block
+    problem = make_problem([{"name": "red", "count": 1}, {"name": "blue", "count": 1}],
+                           [{"blocks": {"class": "red"}, "type": "euclidean", "points": [[19.5, 0, 0]],
+                             "weights": [1, 1, 0], "tolerance": 0.5},
+                            {"blocks": {"class": "blue"}, "type": "euclidean", "points": [[-8, 0, 0]],
+                             "weights": [1, 1, 0], "tolerance": 4}],
+                           initial={"poses": [[0, 5, 0], [-8, -10, 0]]})
+    task = problem.make_task(0)
+    cfg = ClosedLoopConfig(first_plan_time_s=0.5, replan_time_s=0.3, max_iterations=300, max_stalled_replans=2,
+                           max_sim_time_s=300.0)
+    status, loop, final, t = run_planar(task, config=cfg, max_sim_s=400.0)
+    assert status.mode == "failed"
+    assert status.reason.startswith("no push found that lowers the cost"), status.reason
+    assert "2 replans in a row" in status.reason and "blocks not at goal: 0 at (" in status.reason
+    assert t < 300  # ended by the stall, not by the time cap
+    assert Goals(task).num_at_goal(final) <= 1
+
+
+def test_same_seed_and_max_iterations_give_the_same_run_twice():
+    task = small_paper_problem(initial={"random": {"region": "inner"}}).make_task(5)
+    cfg = ClosedLoopConfig(first_plan_time_s=60.0, replan_time_s=60.0, max_iterations=150)
+
+    def key(loop):
+        return [(r.kind, r.command.start_xy_m, r.command.direction, r.command.distance_m, r.fault)
+                for r in loop.records]
+
+    s1, l1, x1, t1 = run_planar(task, config=cfg, seed=7, noise_m=0.0003)
+    s2, l2, x2, t2 = run_planar(task, config=cfg, seed=7, noise_m=0.0003)
+    assert s1.mode == "solved", s1.reason
+    assert key(l1) == key(l2) and len(l1.records) >= 2
+    np.testing.assert_array_equal(x1, x2)
+    assert (s1.replans, s1.repairs, t1) == (s2.replans, s2.repairs, t2)
+
+
+# --------------------------------------------------------------------------- Replanner units
+DEV = 0.5  # deviation (units) of the unit tests' replanners
+
+
+def fixed_problem(poses, goals=None, **kwargs):
+    """Two red and two blue blocks (4 x 4 units) at ``poses`` in a 40 x 40 workspace."""
+    goals = goals or [{"blocks": {"class": "red"}, "type": "euclidean", "points": [[9, 9, 0]],
+                       "weights": [1, 1, 0], "tolerance": 3},
+                      {"blocks": {"class": "blue"}, "type": "euclidean", "points": [[-9, -9, 0]],
+                       "weights": [1, 1, 0], "tolerance": 3}]
+    return make_problem([{"name": "red", "count": 2}, {"name": "blue", "count": 2}], goals,
+                        initial={"poses": [list(p) for p in poses]}, **kwargs)
+
+
+POSES = [(-8, 8, 0), (8, -8, 0), (0, 10, 0), (10, 0, 0)]
+
+
+def replanner(task, **settings):
+    kw = dict(deviation=DEV, first_plan_time_s=30.0, replan_time_s=30.0, max_iterations=1000)
+    kw.update(settings)
+    r = Replanner(task, ReplanSettings(**kw), seed=3)
+    r.warmup()
+    return r
+
+
+def test_follow_within_the_deviation():
+    task = fixed_problem(POSES).make_task(0)
+    r = replanner(task)
+    d, mem = r.start(task.initial_state)
+    assert d.kind == "replan" and d.step is not None and len(d.plan) >= 1
+    assert mem.sent is d.step and mem.plan == d.plan and mem.replans == 1
+    # observed exactly as predicted: the next push is the plan's next, unchanged
+    d2, mem2 = r.after_push(d.step.state, mem, aborted=False)
+    assert d2.kind == "follow" and d2.step is d.plan[0] and d2.plan == d.plan[1:]
+    assert d2.deviation == 0.0 and mem2.replans == 1
+    # a small error (within the deviation) is still followed
+    seen = d2.step.state.copy()
+    seen[:, 0] += 0.8 * DEV
+    d3, _ = r.after_push(seen, mem2, aborted=False)
+    assert d3.kind == "follow" and d3.step is d2.plan[0]
+    assert d3.deviation == pytest.approx(0.8 * DEV)
+
+
+@pytest.mark.parametrize("repair", [True, False])
+def test_a_diverged_state_is_repaired_or_replanned(repair):
+    task = fixed_problem(POSES).make_task(0)
+    goals = Goals(task)
+    r = replanner(task, repair=repair)
+    d, mem = r.start(task.initial_state)
+    assert goals.is_terminal(d.plan[-1].state)
+    # the pushed block went further than predicted
+    seen = d.step.state.copy()
+    seen[int(d.step.push.block), :2] += (3 * DEV, 0.0)
+    d1, mem1 = r.after_push(seen, mem, aborted=False)
+    assert d1.deviation == pytest.approx(3 * DEV)
+    assert d1.kind in (("repair", "replan") if repair else ("replan",))
+    assert d1.step.cost < goals.cost(seen)
+    # the new push is rolled out from the observed state, not from the prediction
+    again = r.resimulate(seen, (d1.step,))
+    assert again and np.allclose(again[0].state, d1.step.state)
+
+    # follow the plan until no push of the rest touches block 2, then nudge block 2 (it
+    # stays within its goal's tolerance): the rest of the plan still solves, so it is repaired
+    while mem.sent.push.block == 2 or any(st.push.block == 2 for st in mem.plan):
+        d, mem = r.after_push(mem.sent.state, mem, aborted=False)
+        assert d.kind == "follow"
+    seen = mem.sent.state.copy()
+    _, target = goals.status(seen)
+    away = seen[2, :2] - target[2, :2]
+    norm = float(np.hypot(*away))
+    seen[2, :2] += 3 * DEV * (away / norm if norm > 1e-6 else np.array([1.0, 0.0]))
+    assert goals.status(seen)[0][2]
+    d2, mem2 = r.after_push(seen, mem, aborted=False)
+    assert d2.deviation == pytest.approx(3 * DEV)
+    if repair:
+        assert d2.kind == "repair" and (mem2.repairs, mem2.replans) == (1, mem.replans)
+        assert goals.is_terminal((d2.plan or (d2.step,))[-1].state)
+    else:
+        assert d2.kind == "replan" and mem2.replans == mem.replans + 1
+
+
+def test_a_forbidden_push_is_rejected_from_near_its_state_only():
+    task = fixed_problem(POSES).make_task(0)
+    problem = task.problem
+    x0 = task.initial_state
+    far = x0.copy()
+    far[0, :2] += (3 * DEV, 0)
+    near = x0.copy()
+    near[0, :2] += (0.5 * DEV, 0)
+    r = replanner(task)
+
+    def plan(forbidden=()):
+        return r.planner.plan(x0, rng=np.random.default_rng(11), max_iterations=100, time_limit_s=30,
+                              forbidden=forbidden)
+
+    p0 = plan().steps[0].push
+
+    def forbid(state, push=p0):
+        return Forbidden(state, (push.start[0], push.start[1]), push.direction, DEV, 0.2)
+
+    assert forbid(x0).matches(task, x0, p0) and forbid(near).matches(task, x0, p0)
+    assert not forbid(far).matches(task, x0, p0)
+    # the same push is the one within half a block side and 10 degrees
+    half = 0.5 * float(problem.block_sizes.min())
+    shifted = replace(p0, start=(p0.start[0] + 1.1 * half, p0.start[1], p0.start[2]))
+    turn = math.radians(15)
+    c, s = math.cos(turn), math.sin(turn)
+    turned = replace(p0, direction=(c * p0.direction[0] - s * p0.direction[1],
+                                    s * p0.direction[0] + c * p0.direction[1]))
+    assert not forbid(x0).matches(task, x0, shifted) and not forbid(x0).matches(task, x0, turned)
+
+    for f in (forbid(x0), forbid(near)):  # from (near) its state: never the first push
+        steps = plan([f]).steps
+        assert steps and not f.matches(task, x0, steps[0].push)
+    assert plan([forbid(far)]).steps[0].push == p0  # elsewhere: no effect
+
+    # through the replanner: the aborted push is forbidden from the observed state
+    d, mem = r.start(x0)
+    d2, mem2 = r.after_push(x0, mem, aborted=True)
+    assert len(d2.forbidden) == 1 and d2.forbidden == mem2.forbidden
+    assert d2.forbidden[0].matches(task, x0, d.step.push)
+    assert d2.kind in ("repair", "replan") and not d2.forbidden[0].matches(task, x0, d2.step.push)
+    # once the world has left that state, the forbidden push is forgotten
+    d3, _ = r.after_push(far, mem2, aborted=False)
+    assert d3.forbidden == ()
+
+
+def _plan_lowers_cost(task, x, **settings):
+    r = replanner(task, **settings)
+    d, mem = r.start(x)
+    assert d.kind == "replan", d.reason
+    steps = (d.step,) + d.plan
+    assert steps and steps[-1].cost < Goals(task).cost(x) - 1e-9
+    return steps
+
+
+def test_plans_from_neighbours_overlapping_a_little():
+    task = fixed_problem(POSES).make_task(0)
+    x = task.initial_state.copy()
+    x[2, :2] = x[0, :2] + (4.0 - 0.004, 0.0)  # block 2 overlaps block 0 by 0.004 units
+    _plan_lowers_cost(task, x)
+
+
+def test_plans_from_a_block_in_the_out_of_bounds_band():
+    task = fixed_problem(POSES).make_task(0)
+    x = task.initial_state.copy()
+    x[3, :2] = (18.8, 0.0)  # the inner region ends at 18, the workspace at 20
+    _plan_lowers_cost(task, x)
+
+
+def test_brings_back_a_block_past_the_workspace_edge_with_a_wider_pusher_region():
+    task = fixed_problem(POSES).make_task(0)
+    x = task.initial_state.copy()
+    x[3, :2] = (21.0, 0.0)  # its centre past the workspace's edge (x = 20)
+    steps = _plan_lowers_cost(task, x, pusher_bounds=(-26.0, 26.0, -26.0, 26.0))
+    assert any(st.push.block == 3 for st in steps)
+    assert steps[-1].state[3, 0] < 21.0 - 1.0
+
+
+def test_replan_settings_are_checked():
+    with pytest.raises(ValueError, match="deviation"):
+        ReplanSettings(deviation=-1.0)
+    with pytest.raises(ValueError, match="max_stalled_replans"):
+        ReplanSettings(max_stalled_replans=0)
