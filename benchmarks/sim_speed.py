@@ -3,12 +3,18 @@
 For 8, 32 and 100 blocks with the arm, at the default settings (time step 2 ms, ``lagged``,
 hydroelastic with fallback, table contact a rigid half space): the arm either holds its home
 posture, or moves (a joint-space sinusoid in free space above the blocks: joint 1 +-0.4 rad,
-joint 2 +-0.1 rad, period 2 s), or pushes (the controller helper's PushController via
-``rearrange_drake.robot.systems.arm_sim.ArmPushSim`` executes two pushes into the cluster, ``PUSHES``;
-the simulated time is whatever the two pushes take, and "drift" is then the largest block motion). Each configuration runs in a fresh process pinned to one core
-(``taskset``, when available); each run builds the station, simulates 0.1 s of warm-up, then
-times ``--sim-s`` simulated seconds; the figure is the median over ``--repeats`` runs. CPU time
-of the process is recorded beside the wall time (the machine may be shared).
+joint 2 +-0.1 rad, period 2 s), or pushes. Holding and moving drive the station alone. Pushing
+is the rearrangement diagram (``rearrange_drake.robot.diagram.MakeRearrangementDiagram`` with
+``plan=``: a PlanPlayer sends the two pushes ``PUSHES`` into the cluster to the PushController,
+the ground-truth estimator closes the loop); the player sends the first push at t = 0 (its
+motion is planned then, before the timed window, the second push's inside it; the arm is still
+in free space at the end of the warm-up), waits ``closed_loop.settle_s`` after each
+push, and the timed window ends when the controller reports the last push done, so the
+simulated time is whatever the two pushes take, and "drift" is then the largest block motion.
+Each configuration runs in a fresh process pinned to one core (``taskset``, when available);
+each run builds the station (or diagram), simulates 0.1 s of warm-up, then times ``--sim-s``
+simulated seconds (pushing: the pushes); the figure is the median over ``--repeats`` runs. CPU
+time of the process is recorded beside the wall time (the machine may be shared).
 
 Scenes (block-id order, real 25.4 mm cubes):
 - 8 blocks: sorting-32's workspace and cluster with 2 blocks per colour (packed, 1 mm gaps);
@@ -128,28 +134,54 @@ def run_one(n: int, arm: str, sim_s: float, setting: dict) -> dict:
 
 
 PUSHES = (((-0.12, 0.0), (1.0, 0.0), 0.12), ((0.0, -0.12), (0.0, 1.0), 0.1))
-"""Pushes for the ``pushing`` mode (start x, y m; direction; distance m): into the cluster from -x, then from -y."""
+"""Pushes for the ``pushing`` mode (start x, y m; direction; distance m): into the cluster from -x, then from -y.
+The diagram's PlanPlayer gets them in problem units: start (x / mpu, y / mpu, atan2(dy, dx)),
+distance / mpu."""
 
 
 def _run_pushing(n: int, scenario, setting: dict) -> dict:
-    """The arm under the controller helper's PushController executing ``PUSHES``."""
-    import numpy as np
+    """The rearrangement diagram replaying ``PUSHES`` (a PlanPlayer into the PushController)."""
+    import math
 
-    from rearrange_drake.robot.systems.arm_sim import ArmPushSim
-    from rearrange_drake.robot.systems.push_controller import PushCommand
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+
+    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
 
     t_build = time.perf_counter()
-    sim = ArmPushSim(scenario)
+    spec = ResolveStationSpec(scenario)
+    mpu = spec.meters_per_unit
+    plan = {"pushes": [{"start": [x / mpu, y / mpu, math.atan2(dy, dx)], "direction": [dx, dy],
+                        "distance": distance / mpu, "greedy": False}
+                       for (x, y), (dx, dy), distance in PUSHES]}
+    diagram = MakeRearrangementDiagram(scenario, spec=spec, plan=plan)
     build_s = time.perf_counter() - t_build
-    sim.settle(0.1)
-    poses0 = sim.block_poses_world()
-    t0, wall0, cpu0 = sim.time_s, time.perf_counter(), time.process_time()
-    statuses = []
-    for k, (start, direction, distance) in enumerate(PUSHES):
-        st = sim.execute(PushCommand(id=k, start_xy_m=start, direction=direction, distance_m=distance), t_max_s=20.0)
-        statuses.append(f"{st.mode}{(':' + st.fault) if st.fault else ''}")
-    wall, cpu, sim_s = time.perf_counter() - wall0, time.process_time() - cpu0, sim.time_s - t0
-    moved = np.linalg.norm((sim.block_poses_world() - poses0)[:, :2], axis=1)
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(0.0)
+    context = simulator.get_mutable_context()
+    poses_port, status_port = diagram.GetOutputPort("block_poses"), diagram.GetOutputPort("push_status")
+    simulator.Initialize()
+    simulator.AdvanceTo(0.1)
+    poses0 = np.asarray(poses_port.Eval(context)).reshape(-1, 3).copy()
+    t0, wall0, cpu0 = context.get_time(), time.perf_counter(), time.process_time()
+    last = len(PUSHES) - 1
+    while context.get_time() - t0 < 20.0 * len(PUSHES):
+        st = status_port.Eval(context)
+        if st.last_push_id == last and st.mode in ("done", "aborted"):
+            break
+        simulator.AdvanceTo(context.get_time() + 0.05)
+    wall, cpu, sim_s = time.perf_counter() - wall0, time.process_time() - cpu0, context.get_time() - t0
+    moved = np.linalg.norm((np.asarray(poses_port.Eval(context)).reshape(-1, 3) - poses0)[:, :2], axis=1)
+    # untimed: let the player close the last push's record (settle), for each push's outcome
+    planner = diagram.GetSubsystemByName("planner")
+    pctx = planner.GetMyContextFromRoot(context)
+    t_end = context.get_time() + 1.0
+    while not planner.get_loop_state(pctx).status.finished and context.get_time() < t_end:
+        simulator.AdvanceTo(context.get_time() + 0.05)
+    records = planner.get_loop_state(pctx).records
+    statuses = [("aborted:" + r.fault if r.fault else "done") if r.finished else "unfinished" for r in records]
+    statuses += ["not sent"] * (len(PUSHES) - len(records))
     return {"blocks": n, "arm": "pushing", "setting": setting, "sim_s": sim_s, "wall_s": wall, "cpu_s": cpu,
             "wall_per_sim_s": wall / sim_s, "cpu_per_sim_s": cpu / sim_s, "build_s": build_s,
             "max_block_drift_mm": float(moved.max() * 1e3), "blocks_moved_over_1mm": int((moved > 1e-3).sum()),

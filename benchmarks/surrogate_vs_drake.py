@@ -24,7 +24,8 @@ before push k is the exact plant state the player observed after push k - 1 sett
 it the one observed after push k, and the surrogate is started from the state before. Per push
 the record keeps both states, the highest block centre at the end of the settle
 (``max_height_m``: tipped or lifted blocks show), the controller's outcome, and the simulated
-(sent to next decision) and wall seconds.
+(sent to next decision) and wall seconds. A push the controller aborts is left out (kept,
+marked ``skipped``, with ``--keep-faults``) and made up for in the next episode.
 
 The plant keeps the shipped scenarios' physics fixed (block friction set explicitly to
 ``--plant-block-friction``, not taken from the surrogate section, table 0.3, fence 0.4).

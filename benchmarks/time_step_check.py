@@ -2,12 +2,15 @@
 
     python benchmarks/time_step_check.py [--pushes 6] [--out benchmarks/results/time_step_check.json]
 
-Builds the ``sorting-32`` scenario (32 blocks in one packed cluster) with the arm and
-PushController (``ArmPushSim``) once per plant setting, executes the same pushes into the
-cluster (sampled by the planner's PushSampler from the initial state, seeded), and reports
-per setting the CPU seconds per simulated second and the final block poses' difference
-from the default setting (2 ms, 0.1 mm collision-height trim). Then 2 s with the arm
-holding: the largest resting-block drift.
+Builds the ``sorting-32`` scenario (32 blocks in one packed cluster) as the rearrangement
+diagram (``rearrange_drake.robot.diagram.MakeRearrangementDiagram`` with ``plan=``: a
+PlanPlayer replays the pushes open loop through the PushController, ground-truth estimator)
+once per plant setting, executes the same pushes into the cluster (sampled by the planner's
+PushSampler from the initial state, seeded), and reports per setting the CPU seconds per
+simulated second (from 0.1 s until the player has observed the last push, settle included)
+and the final block poses' difference from the default setting (2 ms, 0.1 mm
+collision-height trim). Then 2 s more with the arm holding (the player done, no command): the
+largest resting-block drift.
 """
 
 from __future__ import annotations
@@ -26,31 +29,54 @@ SETTINGS = {"default (2 ms, trim 0.1 mm)": {},
 
 
 def run(setting: dict, pushes: list) -> dict:
+    """The rearrangement diagram with ``setting`` replaying ``pushes`` (SI: start xy, direction,
+    distance), then 2 s holding."""
+    import math
+
+    from pydrake.systems.analysis import Simulator
+
+    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
+    from rearrange_drake.robot.execution import SimulateRearrangement
     from rearrange_drake.robot.scenario import LoadScenario
-    from rearrange_drake.robot.systems.arm_sim import ArmPushSim
-    from rearrange_drake.robot.systems.push_controller import PushCommand
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
 
     scenario = LoadScenario(filename="sorting-32")
     if "time_step" in setting:
         scenario.plant_config.time_step = setting["time_step"]
     if "trim" in setting:
         scenario.block.collision_height_trim_m = setting["trim"]
-    sim = ArmPushSim(scenario)
-    x0 = sim.block_poses_world()
-    sim.settle(0.1)
-    rest = np.abs(sim.block_poses_world() - x0)[:, :2].max()
-    t_sim0, c0 = sim.time_s, time.process_time()
-    modes = []
-    for k, (start, direction, distance) in enumerate(pushes, start=1):
-        st = sim.execute(PushCommand(id=k, start_xy_m=start, direction=direction, distance_m=distance))
-        modes.append(st.mode + (f":{st.fault}" if st.fault else ""))
-    cpu_per_sim = (time.process_time() - c0) / (sim.time_s - t_sim0)
-    after = sim.block_poses_world()
-    sim.settle(2.0)
-    drift = np.abs(sim.block_poses_world() - after)[:, :2].max()
+    spec = ResolveStationSpec(scenario)
+    mpu = spec.meters_per_unit
+    plan = {"pushes": [{"start": [x / mpu, y / mpu, math.atan2(dy, dx)], "direction": [dx, dy],
+                        "distance": distance / mpu, "greedy": False} for (x, y), (dx, dy), distance in pushes]}
+    diagram = MakeRearrangementDiagram(scenario, spec=spec, plan=plan)
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(0.0)
+    context = simulator.get_mutable_context()
+    port = diagram.GetOutputPort("block_poses")
+
+    def poses():
+        return np.asarray(port.Eval(context), dtype=np.float64).reshape(-1, 3).copy()
+
+    x0 = poses()
+    mark = {}
+
+    def on_progress(status, t, wall):
+        # after 0.1 s (the arm still on its way to the first push): the initial settle, and
+        # the start of the timed part
+        if "t" not in mark and t >= 0.1 - 1e-9:
+            mark.update(t=t, cpu=time.process_time(), rest=float(np.abs(poses() - x0)[:, :2].max()))
+
+    outcome = SimulateRearrangement(diagram, simulator, max_sim_s=60.0 * len(pushes), on_progress=on_progress)
+    cpu_per_sim = (time.process_time() - mark["cpu"]) / (context.get_time() - mark["t"])
+    modes = [("done" if not r.fault else f"aborted:{r.fault}") if r.finished else "unfinished"
+             for r in outcome.loop.records]
+    after = poses()
+    simulator.AdvanceTo(context.get_time() + 2.0)
+    drift = np.abs(poses() - after)[:, :2].max()
     return {"cpu_s_per_sim_s": cpu_per_sim, "final": after.tolist(), "modes": modes,
-            "resting_drift_mm": 1e3 * float(drift), "initial_settle_mm": 1e3 * float(rest),
-            "sim_s": sim.time_s - t_sim0}
+            "resting_drift_mm": 1e3 * float(drift), "initial_settle_mm": 1e3 * mark["rest"],
+            "sim_s": context.get_time() - 2.0 - mark["t"], "end": outcome.status.reason}
 
 
 def main() -> int:

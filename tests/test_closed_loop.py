@@ -11,8 +11,8 @@ import pytest
 from conftest import make_problem
 from rearrange_drake.core.data_paths import models_dir
 from rearrange_drake.core.goals import Goals
-from rearrange_drake.core.planning.forbidden import SAME_DIRECTION_RAD, Forbidden, pose_errors
-from rearrange_drake.core.planning.replanning import LoopMemory, Replanner, ReplanSettings
+from rearrange_drake.core.planning.forbidden import SAME_DIRECTION_RAD, Forbidden
+from rearrange_drake.core.planning.replanning import Replanner, ReplanSettings
 from rearrange_drake.core.problem_file import load_problem
 from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig
 from rearrange_drake.robot.systems.planar_world import PlanarPushWorld, RunPlanarLoop
@@ -70,12 +70,16 @@ def test_planner_system_solves_smoke_on_the_planar_world():
     assert loop.records[-1].objects_at_goal == 4
 
 
-def test_planner_system_solves_a_paper_unit_problem():
-    task = small_paper_problem(initial={"random": {"region": "inner"}}).make_task(3)
-    status, loop, final, _ = run_planar(task, noise_m=0.0005)
+@pytest.mark.parametrize("name", ["small", "sorting-24"])
+def test_planner_system_solves_paper_unit_problems(name):
+    # sorting-24: 24 blocks of 4 colours, about 250 pushes and 20 replans (~5 s here)
+    task = (small_paper_problem(initial={"random": {"region": "inner"}}).make_task(3) if name == "small"
+            else load_problem(name).make_task(0))
+    status, loop, final, _ = run_planar(task, noise_m=0.0005 if name == "small" else 0.0002)
     assert status.mode == "solved", status.reason
     assert Goals(task).is_terminal(final)
-    assert status.objects_at_goal == 4
+    assert status.objects_at_goal == status.num_objects == task.problem.num_blocks
+    assert status.pushes_sent == len(loop.records) >= 1
 
 
 # --------------------------------------------------------------------------- fault paths
@@ -122,6 +126,22 @@ def test_a_block_hidden_for_a_while_keeps_its_last_estimate():
     assert np.any(a[[0, 1, 3]] != b[[0, 1, 3]])
 
 
+def test_the_planar_worlds_hidden_forms():
+    task = load_problem(TINY_PROBLEM).make_task(0)
+
+    def world(hidden):
+        return PlanarPushWorld(task=task, meters_per_unit=0.001, table_xy_bounds_m=(-0.5, 0.5, -0.4, 0.4),
+                               hidden=hidden)
+
+    never = world([1])
+    assert never.is_hidden(1, 0.0) and never.is_hidden(1, 1e6) and not never.is_hidden(0, 0.0)
+    spans = world({0: (1.0, 2.0), 1: [(0.0, 0.5), (3.0, math.inf)]})
+    assert [spans.is_hidden(0, t) for t in (0.5, 1.0, 1.5, 2.0)] == [False, True, True, False]
+    assert [spans.is_hidden(1, t) for t in (0.2, 1.0, 3.0, 1e9)] == [True, False, True, True]
+    with pytest.raises(ValueError, match="t_start <= t_end"):
+        world({0: (2.0, 1.0)})
+
+
 def test_a_block_never_seen_fails_naming_it():
     task = load_problem(SMOKE_PROBLEM).make_task(0)
     cfg = ClosedLoopConfig(first_estimate_timeout_s=1.0)
@@ -147,6 +167,15 @@ def test_a_block_unseen_too_long_fails_naming_it():
     assert status.mode == "failed"
     assert status.reason.startswith("block 0 not seen for"), status.reason
     assert 5.0 <= t < 10
+
+
+def test_an_estimator_that_stops_fails_the_run_instead_of_waiting_forever():
+    task = load_problem(SMOKE_PROBLEM).make_task(0)
+    cfg = ClosedLoopConfig(max_unseen_s=3.0, first_plan_time_s=5.0, replan_time_s=2.0)
+    status, loop, _, t = run_planar(task, config=cfg, observe_until_s=3.5, max_sim_s=100.0)
+    assert status.mode == "failed"
+    assert status.reason.startswith("no estimate newer than the end of push"), status.reason
+    assert t < 15
 
 
 def test_unreachable_goals_fail_with_the_stall_reason():
@@ -311,6 +340,21 @@ def test_a_forbidden_push_is_rejected_from_near_its_state_only():
     assert d3.forbidden == ()
 
 
+def test_an_aborted_push_is_not_sent_again_through_the_rest_of_the_plan():
+    # the rest of the plan starts with the very push that was aborted (as when the plan holds
+    # two pushes from the same spot): neither a repair nor the replan's warm start may send it
+    from rearrange_drake.core.planning.replanning import LoopMemory
+
+    task = fixed_problem(POSES).make_task(0)
+    x0 = task.initial_state
+    r = replanner(task)
+    d, _ = r.start(x0)
+    mem = LoopMemory(plan=(d.step,) + d.plan, sent=d.step, replans=1, planned_once=True)
+    d2, mem2 = r.after_push(x0, mem, aborted=True)
+    assert d2.kind in ("repair", "replan")
+    assert not mem2.forbidden[0].matches(task, x0, d2.step.push)
+
+
 def _plan_lowers_cost(task, x, **settings):
     r = replanner(task, **settings)
     d, mem = r.start(x)
@@ -348,3 +392,91 @@ def test_replan_settings_are_checked():
         ReplanSettings(deviation=-1.0)
     with pytest.raises(ValueError, match="max_stalled_replans"):
         ReplanSettings(max_stalled_replans=0)
+
+
+# --------------------------------------------------------------------------- the Drake diagram
+def _port_names(system, kind):
+    n = system.num_input_ports() if kind == "input" else system.num_output_ports()
+    get = system.get_input_port if kind == "input" else system.get_output_port
+    return {get(i).get_name() for i in range(n)}
+
+
+def test_the_diagram_builds_in_simulation_in_hardware_mode_and_with_a_plan():
+    from pydrake.lcm import DrakeLcm
+
+    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.systems.plan_player import PlanPlayer
+
+    scenario = LoadScenario(filename="tiny")
+    sim = MakeRearrangementDiagram(scenario)
+    names = {s.get_name() for s in sim.GetSystems()}
+    assert {"station", "planner", "push_controller"} <= names and "meshcat_visualizer" not in names
+    assert isinstance(sim.GetSubsystemByName("planner"), RearrangementPlanner)
+    assert _port_names(sim, "output") == {"planner_status", "push_command", "push_status", "block_poses"}
+    assert _port_names(sim, "input") == set()
+
+    hw = MakeRearrangementDiagram(scenario, hardware=True, lcm=DrakeLcm("memq://"))
+    assert _port_names(hw, "input") == {"estimated_poses"}
+    assert _port_names(hw, "output") == {"planner_status", "push_command", "push_status"}
+    assert "plant" not in {s.get_name() for s in hw.GetSubsystemByName("station").GetSystems()}
+
+    task = load_problem(TINY_PROBLEM).make_task(0)
+    steps = RearrangementPlanner(task=task, meters_per_unit=0.001, table_xy_bounds_m=(-0.5, 0.5, -0.4, 0.4),
+                                 seed=0).replanner.planner.plan(seed=0, max_iterations=200, time_limit_s=30).steps
+    plan = {"pushes": [dict(st.to_json(), state=st.state.tolist()) for st in steps]}
+    replay = MakeRearrangementDiagram(scenario, plan=plan)
+    player = replay.GetSubsystemByName("planner")
+    assert isinstance(player, PlanPlayer) and len(player.steps) == len(steps) >= 1
+    np.testing.assert_allclose(player.steps[0].state, steps[0].state)
+
+
+def test_the_diagram_rejects_a_bad_closed_loop_setting():
+    from rearrange_drake.core.errors import InputError
+    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
+    from rearrange_drake.robot.scenario import LoadScenario
+
+    scenario = LoadScenario(filename="tiny")
+    scenario.closed_loop.replan_time_s = 0.0
+    with pytest.raises(InputError, match="closed_loop.replan_time_s"):
+        MakeRearrangementDiagram(scenario)
+
+
+def _closed_loop_in_drake(estimator, max_sim_s=60.0):
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
+    from rearrange_drake.robot.execution import SimulateRearrangement, run_report
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
+
+    scenario = LoadScenario(filename="tiny")
+    scenario.estimator = estimator
+    spec = ResolveStationSpec(scenario)
+    diagram = MakeRearrangementDiagram(scenario, spec=spec)
+    diagram.GetSubsystemByName("planner").warmup()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    seen = []
+    outcome = SimulateRearrangement(diagram, simulator, max_sim_s=max_sim_s,
+                                    on_push=lambda loop: seen.append(sum(r.finished for r in loop.records)))
+    return spec, outcome, seen, run_report(spec, outcome, header={"test": estimator})
+
+
+@pytest.mark.parametrize("estimator", ["ground_truth", "apriltag"])
+def test_a_short_closed_loop_in_drake_solves_the_tiny_scenario(estimator):
+    spec, outcome, seen, log = _closed_loop_in_drake(estimator)
+    st = outcome.status
+    assert st.mode == "solved", st.reason
+    assert not outcome.interrupted and outcome.sim_time_s < 60
+    final = spec.to_problem(outcome.final_poses_m)
+    assert Goals(spec.task).is_terminal(final)
+    records = outcome.loop.records
+    assert 1 <= st.pushes_sent == len(records) <= 12 and st.pushes_aborted == 0
+    assert seen == sorted(seen) and seen[-1] == len(records)  # one callback per finished push
+    assert all(r.finished and r.fault == "" for r in records)
+    # the arm did about what the surrogate predicted
+    assert max(r.error_max_m for r in records) < 0.01
+    assert log["mode"] == "solved" and log["final_source"] == "ground_truth"
+    assert log["final_objects_at_goal"] == 2 and [b["id"] for b in log["blocks"]] == [0, 1]
+    assert all(b["at_goal"] and b["position_error_mm"] <= 35.0 for b in log["blocks"])

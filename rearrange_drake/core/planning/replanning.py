@@ -183,11 +183,12 @@ class Replanner:
         cost_x = self.goals.cost(x)
         if kind is None and s.repair and plan and mem.planned_once:
             repaired = self.resimulate(x, plan)
-            if repaired and self.goals.is_terminal(repaired[-1].state):
-                if not self._is_forbidden(x, repaired[0].push, forbidden):
-                    plan, kind = tuple(repaired), "repair"
-                    repairs += 1
-            warm = tuple(_best_prefix(repaired)) if kind is None else ()
+            # never keep a forbidden push, neither in a repair nor in the warm start
+            allowed = self._allowed_prefix(x, repaired, forbidden)
+            if repaired and len(allowed) == len(repaired) and self.goals.is_terminal(repaired[-1].state):
+                plan, kind = tuple(repaired), "repair"
+                repairs += 1
+            warm = tuple(_best_prefix(allowed)) if kind is None else ()
         else:
             warm = ()
         if kind is None:
@@ -195,7 +196,7 @@ class Replanner:
             budget = s.first_plan_time_s if not mem.planned_once else s.replan_time_s
             result = self.planner.plan(
                 x, rng=np.random.default_rng([self.seed, replans]), time_limit_s=budget,
-                max_iterations=s.max_iterations, warm_start=[st for st in warm if st.cost < cost_x - 1e-12] or None,
+                max_iterations=s.max_iterations, warm_start=list(warm) if warm and warm[-1].cost < cost_x - 1e-12 else None,
                 forbidden=forbidden)
             steps = tuple(result.steps)
             if not steps or steps[-1].cost >= cost_x - 1e-12:
@@ -255,6 +256,17 @@ class Replanner:
 
     def _is_forbidden(self, x: np.ndarray, push: Push, forbidden) -> bool:
         return any(f.matches(self.task, x, push) for f in forbidden)
+
+    def _allowed_prefix(self, x: np.ndarray, steps, forbidden) -> list[PlanStep]:
+        """The steps of ``steps`` (from ``x``) before the first forbidden one."""
+        out: list[PlanStep] = []
+        state = x
+        for st in steps:
+            if self._is_forbidden(state, st.push, forbidden):
+                break
+            out.append(st)
+            state = st.state
+        return out
 
     def _stall_reason(self, x: np.ndarray, stalled: int) -> str:
         at_goal, _ = self.goals.status(x)

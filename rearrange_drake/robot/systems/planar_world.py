@@ -8,7 +8,8 @@ executes), takes ``push_duration_s`` of simulated time, and the blocks are obser
 ``period_s`` with Gaussian noise. Blocks may go anywhere on the table (the planner's region
 rules do not bind the world). Faults for tests: pushes ``unreachable(command)`` says the arm
 cannot do are aborted; blocks in ``hidden`` are not observed (never, or during given time
-intervals); ``teleport`` moves blocks at a given time (e.g. off the table).
+intervals); ``teleport`` moves blocks at a given time (e.g. off the table); after
+``observe_until_s`` no new estimate is published (a stopped estimator).
 """
 
 from __future__ import annotations
@@ -68,12 +69,13 @@ class PlanarPushWorld(LeafSystem):
     ``t_end`` may be ``math.inf``) of simulated seconds during which the block is not observed
     (its estimate keeps the last observed pose). ``teleport``: ``(t, {block id: [x, y, theta]})``
     moves the blocks (problem units) once, at the first update at or after ``t``.
+    ``observe_until_s``: no estimate is published after this simulated time.
     """
 
     def __init__(self, *, task, meters_per_unit: float, table_xy_bounds_m, engine: str = "quasistatic",
                  push_duration_s: float = 1.0, period_s: float = 0.1, noise_m: float = 0.0, noise_rad: float = 0.0,
                  seed: int = 0, unreachable: Callable[[PushCommand], bool] | None = None, hidden=(),
-                 teleport: tuple[float, dict] | None = None):
+                 teleport: tuple[float, dict] | None = None, observe_until_s: float = math.inf):
         super().__init__()
         self.task = task
         self.mpu = float(meters_per_unit)
@@ -86,6 +88,7 @@ class PlanarPushWorld(LeafSystem):
         self.unreachable = unreachable
         self.hidden = _hidden_intervals(hidden)
         self.teleport = teleport
+        self.observe_until_s = float(observe_until_s)
         self.ids = np.array([b.id for b in task.problem.blocks], dtype=int)
         self._cmd = self.DeclareAbstractInputPort("push_command", AbstractValue.Make(NO_COMMAND))
         initial = _World(state=np.array(task.initial_state, dtype=np.float64),
@@ -125,7 +128,8 @@ class PlanarPushWorld(LeafSystem):
         cmd = self._cmd.Eval(context) if self._cmd.HasValue(context) else NO_COMMAND
         if w.pending is None and cmd.id >= 0 and cmd.id != w.status.last_push_id:
             w = self._execute(w, cmd, t)
-        w = replace(w, estimate=self._observe(w, t), frame=w.frame + 1)
+        if t <= self.observe_until_s:  # after it the estimator has stopped: its last estimate stays
+            w = replace(w, estimate=self._observe(w, t), frame=w.frame + 1)
         state.get_mutable_abstract_state(self._state).set_value(w)
         return EventStatus.Succeeded()
 

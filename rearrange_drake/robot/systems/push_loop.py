@@ -64,7 +64,8 @@ class PushRecord:
     """One push of a run (problem units unless named otherwise).
 
     ``index``, ``kind`` (follow | repair | replan | plan), the ``command`` (SI) and the plan
-    push (``start`` [x, y, theta], ``direction``, ``distance``), ``planning_wall_s`` spent
+    push (``start`` [x, y, theta], ``direction``, ``distance``, ``greedy``: steered towards the
+    goal rather than a random push), ``planning_wall_s`` spent
     deciding it, ``predicted`` (n, 3) state after it; filled in when the push ends: ``fault``
     ('' or the controller's fault), ``detail``, ``retries``, ``observed`` (n, 3),
     ``error_mean_m`` / ``error_max_m`` / ``yaw_error_mean_rad`` / ``yaw_error_max_rad``
@@ -80,6 +81,7 @@ class PushRecord:
     planning_wall_s: float
     predicted: np.ndarray | None
     t_sent_s: float
+    greedy: bool = True
     fault: str = ""
     detail: str = ""
     retries: int = 0
@@ -210,6 +212,11 @@ class PushLoop(LeafSystem):
             return s
         if s.phase == "settling":
             if est is None or not (est.time_s >= s.t_push_end + self.settle_s - 1e-9):
+                if t > s.t_push_end + self.settle_s + self.max_unseen_s:
+                    return self._finish(s, t, "failed", f"no estimate newer than the end of push {s.command.id} "
+                                                        f"in {t - s.t_push_end:.1f} s (the estimator stopped?)")
+                if t > self.max_sim_time_s:
+                    return self._finish(s, t, "failed", f"simulated time cap reached ({self.max_sim_time_s:.0f} s)")
                 return s
             x, problem = self._observe(est, t)
             if problem:
@@ -293,7 +300,8 @@ class PushLoop(LeafSystem):
                           distance_m=float(step.distance) * self.mpu)
         record = PushRecord(index=cmd.id, kind=kind, command=cmd, start=tuple(float(v) for v in push.start),
                             direction=tuple(float(v) for v in push.direction), distance=float(step.distance),
-                            planning_wall_s=float(wall_s), predicted=step.state, t_sent_s=t)
+                            planning_wall_s=float(wall_s), predicted=step.state, t_sent_s=t,
+                            greedy=bool(push.greedy))
         status = replace(status, mode="executing", pushes_sent=status.pushes_sent + 1, reason=reason)
         return replace(s, phase="executing", command=cmd, status=status, records=s.records + (record,))
 
