@@ -67,7 +67,13 @@ VARIANTS = {
     "default": {},
     "replan-every-push": {"deviation_m": math.inf},
     "no-repair": {"repair": False},
+    # default settings, less observation noise (what the noise costs):
+    "noise-free": {},
+    "noise-avg-10": {},  # sigma / sqrt(10): what averaging 10 frames of the resting blocks would give
 }
+NOISE_SCALE = {"noise-free": 0.0, "noise-avg-10": 1.0 / math.sqrt(10.0)}
+CONFIG_VARIANTS = ("default", "replan-every-push", "no-repair")
+NOISE_VARIANTS = ("default", "noise-avg-10", "noise-free")
 PLANAR_BEGIN = "<!-- closed_loop.py report: planar begin -->"
 PLANAR_END = "<!-- closed_loop.py report: planar end -->"
 PLANAR_HEADING = "## Planar proxy (Box2D world)"
@@ -125,8 +131,10 @@ def run_one(spec: dict) -> dict:
     station = ResolveStationSpec(LoadScenario(data=json.dumps({"problem": spec["problem_file"]})), task=task)
     mpu, table = station.meters_per_unit, station.table_xy_bounds_m
     config = _config(variant)
+    scale = NOISE_SCALE.get(variant, 1.0)
+    noise_m, noise_rad = NOISE_M * scale, NOISE_RAD * scale
     world = PlanarPushWorld(task=task, meters_per_unit=mpu, table_xy_bounds_m=table, engine=WORLD_ENGINE,
-                            push_duration_s=PUSH_DURATION_S, noise_m=NOISE_M, noise_rad=NOISE_RAD, seed=seed)
+                            push_duration_s=PUSH_DURATION_S, noise_m=noise_m, noise_rad=noise_rad, seed=seed)
     compile_s = world.warmup()
     plan_info: dict = {}
     if mode == "open":
@@ -191,7 +199,7 @@ def run_one(spec: dict) -> dict:
         **plan_info,
         "time_limit_s": problem.planner.time_limit_s,
         "compile_s": round(compile_s, 3),
-        "world": {"engine": WORLD_ENGINE, "noise_m": NOISE_M, "noise_rad": NOISE_RAD,
+        "world": {"engine": WORLD_ENGINE, "noise_m": noise_m, "noise_rad": noise_rad,
                   "push_duration_s": PUSH_DURATION_S, "meters_per_unit": mpu, "table_xy_bounds_m": list(table)},
         "config": {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                    for k, v in dataclasses.asdict(config).items()},

@@ -222,10 +222,10 @@ def test_a_block_already_past_its_region_can_be_pushed_back_but_not_further_out(
 
 def test_push_status_codes_are_shared_by_both_engines():
     from rearrange_drake.core.surrogate import kernels
-    from rearrange_drake.core.surrogate.base import STATUS_NAMES, PushStatus
+    from rearrange_drake.core.surrogate.base import STATUS_NAMES, RolloutStatus
 
     assert [kernels.STATUS_OK, kernels.STATUS_START_IN_COLLISION, kernels.STATUS_BLOCK_OUT_OF_BOUNDS,
-            kernels.STATUS_PUSHER_AT_BOUNDARY] == [int(s) for s in PushStatus]
+            kernels.STATUS_PUSHER_AT_BOUNDARY] == [int(s) for s in RolloutStatus]
     assert STATUS_NAMES == {0: "ok", 1: "start_in_collision", 2: "block_out_of_bounds", 3: "pusher_at_boundary"}
 
 

@@ -2,8 +2,8 @@
 surrogate (:mod:`.engine`, :mod:`.kernels`), the optional Box2D engine
 (:mod:`.box2d_engine`) and the engines by name (:mod:`.registry`)."""
 
-from .base import BatchResult, PushEngine, PushResult, PushStatus
+from .base import BatchResult, PushEngine, PushResult, RolloutStatus
 from .engine import QuasiStaticEngine
 from .registry import ENGINES, make_engine
 
-__all__ = ["BatchResult", "ENGINES", "PushEngine", "PushResult", "PushStatus", "QuasiStaticEngine", "make_engine"]
+__all__ = ["BatchResult", "ENGINES", "PushEngine", "PushResult", "RolloutStatus", "QuasiStaticEngine", "make_engine"]

@@ -4,7 +4,7 @@ A push starts with the pusher centred at ``start`` (length units) and moves alon
 unit ``direction``; the fence lies across the direction (the pusher's local x axis is
 the direction). ``greedy`` pushes stop at the minimum of the cost to goal along their
 path (up to ``max_distance``), other pushes run their full ``max_distance``. Every
-engine reports how a push ended as a :class:`PushStatus`.
+engine reports how a push ended as a :class:`RolloutStatus`.
 """
 
 from __future__ import annotations
@@ -24,8 +24,9 @@ if TYPE_CHECKING:
     from ..problem import Problem, SurrogateParams, Task
 
 
-class PushStatus(enum.IntEnum):
-    """How a push ended (the ``status`` of a :class:`PushResult`).
+class RolloutStatus(enum.IntEnum):
+    """How a push rollout ended (the ``status`` of a :class:`PushResult`; not to be confused
+    with the robot controller's ``PushStatus``).
 
     ``START_IN_COLLISION``: the pusher's start overlaps a block (state unchanged);
     ``BLOCK_OUT_OF_BOUNDS``: a block would leave its region (random pushes return the
@@ -39,7 +40,7 @@ class PushStatus(enum.IntEnum):
     PUSHER_AT_BOUNDARY = 3
 
 
-STATUS_NAMES = {int(s): s.name.lower() for s in PushStatus}
+STATUS_NAMES = {int(s): s.name.lower() for s in RolloutStatus}
 """Status code -> name (``ok``, ``start_in_collision``, ...)."""
 
 
@@ -49,7 +50,7 @@ class PushResult:
 
     ``state`` is the state where the push ends (for greedy pushes: at the cost minimum),
     ``distance`` the pusher travel actually executed, ``cost`` the cost to goal of
-    ``state``, ``status`` a :class:`PushStatus` code. A push is ``valid`` unless its
+    ``state``, ``status`` a :class:`RolloutStatus` code. A push is ``valid`` unless its
     start collides with a block or (random pushes) it would carry a block out of its
     region; then ``state`` is the input state.
     """
@@ -62,9 +63,9 @@ class PushResult:
 
     @property
     def valid(self) -> bool:
-        if self.status == PushStatus.START_IN_COLLISION:
+        if self.status == RolloutStatus.START_IN_COLLISION:
             return False
-        return not (self.status == PushStatus.BLOCK_OUT_OF_BOUNDS and not self.greedy)
+        return not (self.status == RolloutStatus.BLOCK_OUT_OF_BOUNDS and not self.greedy)
 
 
 @dataclass(frozen=True)
@@ -79,8 +80,8 @@ class BatchResult:
 
     @property
     def valid(self) -> np.ndarray:
-        collided = self.status == int(PushStatus.START_IN_COLLISION)
-        out_of_bounds = self.status == int(PushStatus.BLOCK_OUT_OF_BOUNDS)
+        collided = self.status == int(RolloutStatus.START_IN_COLLISION)
+        out_of_bounds = self.status == int(RolloutStatus.BLOCK_OUT_OF_BOUNDS)
         return ~collided & ~(out_of_bounds & ~self.greedy)
 
     def __getitem__(self, i: int) -> PushResult:

@@ -22,7 +22,7 @@ can be swapped in the planner and compared push by push:
   chains of blocks within one step: a straight chain compresses (5 touching blocks pushed
   6 units: the last lags 0.34, overlaps up to 0.12); ``advance=0.1`` (the surrogate's step)
   brings that under 0.03 at 4 times the cost;
-- statuses (:class:`~.base.PushStatus`) as in :mod:`.kernels`: the pusher starts in
+- statuses (:class:`~.base.RolloutStatus`) as in :mod:`.kernels`: the pusher starts in
   collision (state unchanged), a block's rotated extent would leave its region (random
   push: the input state is returned; greedy push: the best state before), the pusher
   would leave the workspace (its travel is capped);
@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..geometry import penetration_depth
-from .base import PushEngine, PushResult, PushStatus, unit_vector
+from .base import PushEngine, PushResult, RolloutStatus, unit_vector
 
 if TYPE_CHECKING:
     from ..problem import SurrogateParams, Task
@@ -201,7 +201,7 @@ class Box2DEngine(PushEngine):
         for j in np.flatnonzero(d2 < (prad + self.rad) ** 2):
             if penetration_depth(pusher_pose, pusher_size, state_in[j], self.sizes[j]) > 1e-9:
                 self.cost_evaluations += evaluations
-                return PushResult(state_in.copy(), 0.0, cost0, PushStatus.START_IN_COLLISION, greedy)
+                return PushResult(state_in.copy(), 0.0, cost0, RolloutStatus.START_IN_COLLISION, greedy)
 
         # the pusher may not leave the workspace: cap the travel
         xmin, xmax, ymin, ymax = (float(b) for b in self.bounds)
@@ -217,9 +217,9 @@ class Box2DEngine(PushEngine):
             cap = min(cap, (ymax - ext_y - sy) / vy)
         elif vy < -1e-12:
             cap = min(cap, (ymin + ext_y - sy) / vy)
-        status = PushStatus.OK
+        status = RolloutStatus.OK
         if cap < max_distance - 1e-9:
-            status = PushStatus.PUSHER_AT_BOUNDARY
+            status = RolloutStatus.PUSHER_AT_BOUNDARY
         cap = max(cap, 0.0)
 
         self._restore(state_in, sx, sy, pth)
@@ -286,7 +286,7 @@ class Box2DEngine(PushEngine):
                     if excursion(x, y, th, j) > exc0[j]:
                         out = True
             if out:
-                status = PushStatus.BLOCK_OUT_OF_BOUNDS
+                status = RolloutStatus.BLOCK_OUT_OF_BOUNDS
                 travelled -= ds
                 break
             if greedy and not quiet:
@@ -301,7 +301,7 @@ class Box2DEngine(PushEngine):
             self.cost_evaluations += evaluations
             return PushResult(best_state.copy() if best_state is state_in else best_state,
                               best_dist, float(best_cost), status, True)
-        if status == PushStatus.BLOCK_OUT_OF_BOUNDS:
+        if status == RolloutStatus.BLOCK_OUT_OF_BOUNDS:
             self.cost_evaluations += evaluations
             return PushResult(state_in.copy(), travelled, cost0, status, False)
         self.cost_evaluations += evaluations + 1

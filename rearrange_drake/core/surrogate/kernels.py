@@ -33,13 +33,13 @@ import numpy as np
 from numba import njit
 
 from ..goals import group_cost, tracker_init, tracker_update
-from .base import PushStatus
+from .base import RolloutStatus
 
 # the push statuses as plain ints, which numba compiles in as constants
-STATUS_OK = int(PushStatus.OK)
-STATUS_START_IN_COLLISION = int(PushStatus.START_IN_COLLISION)
-STATUS_BLOCK_OUT_OF_BOUNDS = int(PushStatus.BLOCK_OUT_OF_BOUNDS)
-STATUS_PUSHER_AT_BOUNDARY = int(PushStatus.PUSHER_AT_BOUNDARY)
+STATUS_OK = int(RolloutStatus.OK)
+STATUS_START_IN_COLLISION = int(RolloutStatus.START_IN_COLLISION)
+STATUS_BLOCK_OUT_OF_BOUNDS = int(RolloutStatus.BLOCK_OUT_OF_BOUNDS)
+STATUS_PUSHER_AT_BOUNDARY = int(RolloutStatus.PUSHER_AT_BOUNDARY)
 
 _EPS = 1e-12
 

@@ -24,6 +24,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from ...core.planning.planner import set_regions
+from ...core.surrogate.base import RolloutStatus
 from ...core.surrogate.registry import make_engine
 from ..perception.estimates import EstimatedPoses
 from .push_controller import NO_COMMAND, PushCommand, PushStatus
@@ -144,7 +145,7 @@ class PlanarPushWorld(LeafSystem):
         d = d / np.hypot(*d)
         start = (cmd.start_xy_m[0] / self.mpu, cmd.start_xy_m[1] / self.mpu)
         r = self.engine.push(w.state, start, d, cmd.distance_m / self.mpu, greedy=False)
-        if r.status == 1:  # the fence would start on a block
+        if r.status == RolloutStatus.START_IN_COLLISION:  # the fence would start on a block
             done = replace(st, mode="aborted", last_push_id=cmd.id, fault="fence_on_block",
                            detail="the pusher's start overlaps a block", pushes_aborted=st.pushes_aborted + 1)
             return replace(w, status=busy, pending=done, busy_until=t + 0.2 * self.push_duration_s)
