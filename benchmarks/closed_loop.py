@@ -348,15 +348,63 @@ def _reason_class(r: dict) -> str:
         return "solved"
     reason = r.get("reason", "")
     if r["mode"] == "open":
-        return "plan finished, not terminal" if reason.startswith("plan finished") else (reason or "?")
+        return "plan replayed, true state not TERMINAL" if reason.startswith("plan finished") else (reason or "?")
     if r.get("loop_solved"):
-        return "observed terminal, true state not"
+        return "observation TERMINAL, true state not"
     for pat, name in ((r"^no push found", "stalled (no cost-lowering push)"), (r"^push cap", "push cap"),
-                      (r"^simulated time cap", "simulated time cap"), (r"left the table", "block left the table"),
-                      (r"^internal error", "internal error")):
+                      (r"^simulated time cap", "simulated time cap (1800 s)"),
+                      (r"left the table", "block left the table"), (r"^internal error", "internal error")):
         if re.search(pat, reason):
             return name
     return reason or "?"
+
+
+_TASKS: dict = {}
+
+
+def misses(r: dict) -> list[tuple[int, float]]:
+    """(block, distance beyond its tolerance in mm) of every block not at goal in the run's
+    true final state, worst first (weighted goal distance, problem units times metres per unit)."""
+    from rearrange_drake.core.goals import Goals
+    from rearrange_drake.core.problem_file import load_problem
+
+    key = (r["problem_file"], int(r["seed"]))
+    if key not in _TASKS:
+        task = load_problem(r["problem_file"]).make_task(int(r["seed"]))
+        _TASKS[key] = (task, Goals(task))
+    task, goals = _TASKS[key]
+    ga = goals.arrays
+    x = np.asarray(r["final_state"], dtype=np.float64)
+    at, target = goals.status(x)
+    mpu = r["world"]["meters_per_unit"]
+    out = []
+    for i in np.flatnonzero((ga.block_group >= 0) & ~at):
+        g = int(ga.block_group[i])
+        w = ga.weights[g]
+        d = x[i] - target[i]
+        per = ga.period[i]
+        dt = d[2] - per * math.floor(d[2] / per + 0.5)
+        dist = math.sqrt(w[0] * d[0] ** 2 + w[1] * d[1] ** 2 + w[2] * dt ** 2)
+        out.append((int(i), (dist - float(ga.tolerance[g])) * mpu * 1e3))
+    return sorted(out, key=lambda t: -t[1])
+
+
+def _variant_table(records: list[dict], problems: list[str], variants, note: str) -> list[str]:
+    L = [note, "",
+         "| problem | variant | success [95% Wilson] | median pushes | median replans | median repairs | "
+         "median aborted | median planning wall (s) | median wall (s) | median simulated (s) |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for p in problems:
+        for v in variants:
+            rs = [r for r in records if r["problem"] == p and r["mode"] == "closed" and r["variant"] == v
+                  and r["seed"] < 10]
+            if not rs:
+                continue
+            L.append(f"| {p} | {v} | {_success(rs)} | {_f(_med(r['pushes_sent'] for r in rs))} | "
+                     f"{_f(_med(r['replans'] for r in rs))} | {_f(_med(r['repairs'] for r in rs))} | "
+                     f"{_f(_med(r['aborted'] for r in rs))} | {_f(_med(r['planning_wall_s'] for r in rs), 1)} | "
+                     f"{_f(_med(r['wall_s'] for r in rs), 1)} | {_f(_med(r['sim_s'] for r in rs))} |")
+    return L
 
 
 def planar_section(records: list[dict], out_path: Path) -> list[str]:
@@ -380,26 +428,35 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "python benchmarks/closed_loop.py planar --trials 10 --problems sorting-24,singulate-33 "
          "--variant replan-every-push",
          "python benchmarks/closed_loop.py planar --trials 10 --problems sorting-24,singulate-33 --variant no-repair",
+         "python benchmarks/closed_loop.py planar --trials 10 --problems singulate-33,separate-25,character "
+         "--variant noise-avg-10",
+         "python benchmarks/closed_loop.py planar --trials 10 --problems singulate-33,separate-25,character "
+         "--variant noise-free",
          "python benchmarks/closed_loop.py report",
          "```", "",
          f"- Machine: {machine.get('cpu', '?')}, {machine.get('nproc', '?')} cores (`nproc`), Python "
          f"{machine.get('python', '?')}; 2 worker processes, one run each, single-threaded "
          "(`NUMBA_NUM_THREADS=1`). Other development processes shared the 2 cores, so wall times are "
-         "upper bounds and the 3 s replan budget bought fewer rollouts than on an idle machine.",
+         "upper bounds and a 3 s replan budget bought fewer rollouts than on an idle machine (which also makes "
+         "runs not exactly repeatable: budgets are wall-clock).",
          f"- World: `PlanarPushWorld(engine=\"box2d\")` (the quasi-static surrogate plans, Box2D executes), "
-         f"push duration {PUSH_DURATION_S:g} s, observation noise σ = {NOISE_M * 1e3:g} mm and {NOISE_RAD:g} rad "
-         "per frame (about the AprilTag estimator's error), seeded with the trial seed; the default scenario's "
-         "table for the problem (`ResolveStationSpec`: 1.0 × 0.8 m, 6.35 mm per unit).",
-         "- Open loop: ILS on the surrogate from the task's initial state at the problem's time limit (stops at "
-         "TERMINAL), same pusher region as the closed loop (workspace + `pusher_margin_m` = 4 cm, within the "
+         f"push duration {PUSH_DURATION_S:g} s, observation noise σ = {NOISE_M * 1e3:g} mm per axis and "
+         f"{NOISE_RAD:g} rad, independent per frame (about the AprilTag estimator's error), seeded with the trial "
+         "seed; the default scenario's table for the problem (`ResolveStationSpec`: 1.0 × 0.8 m, 6.35 mm per "
+         "unit).",
+         "- Open loop: ILS on the surrogate from the task's initial state at the problem's time limit (it stops "
+         "at TERMINAL), with the closed loop's pusher region (workspace + `pusher_margin_m` = 4 cm, within the "
          "table), replayed push by push with `PlanPlayer`. Closed loop: `RearrangementPlanner` with the default "
          "`ClosedLoopConfig` (deviation 2 mm / 0.2 rad, repair on, first plan at the problem's time limit, "
          "replans 3 s, 3 stalled replans fail the run, caps 2000 pushes and 1800 simulated s).",
-         "- Success: the world's TRUE final state is TERMINAL (`Goals(task).is_terminal`). Trial N uses seed N; "
-         "character trial N plans letter N mod 26. Intervals: 95% Wilson score. Medians over all runs of the "
-         "row (solved or not). Prediction error: per push, the largest block position error of the observation "
-         "against the surrogate's prediction (so it includes the 0.3 mm noise); median / p90 over all pushes of "
-         "all runs of the row.", "",
+         "- Success: the world's TRUE final state is TERMINAL (`Goals(task).is_terminal`); the loop itself "
+         "stops at the first TERMINAL observation. Trial N uses seed N; character trial N plans letter N mod 26. "
+         "Intervals: 95% Wilson score. Medians over all runs of the row (solved or not).",
+         "- Prediction error: per push, the largest block position error of the observation against the "
+         "surrogate's prediction for that push (including the observation noise); the cell is the median over "
+         "runs of each run's median / 90th percentile. Open loop compares against the plan's states, so its "
+         "error accumulates along the plan; closed loop against the prediction from the last (re)plan or "
+         "repair.", "",
          "### Open vs closed loop (default settings)", "",
          "| problem | mode | success [95% Wilson] | objects at goal | median pushes | median replans / repairs "
          "/ aborted | prediction error median / p90 (mm) | median planning wall (s) | median wall (s) | "
@@ -411,60 +468,58 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
             if not rs:
                 continue
             og = sum(r["objects_at_goal"] for r in rs) / max(1, sum(r["num_objects"] for r in rs))
-            errs = _pooled_errors(rs)
             L.append(f"| {p} | {mode} | {_success(rs)} | {100 * og:.1f}% | {_f(_med(r['pushes_sent'] for r in rs))} | "
                      f"{_f(_med(r['replans'] for r in rs))} / {_f(_med(r['repairs'] for r in rs))} / "
-                     f"{_f(_med(r['aborted'] for r in rs))} | {errs} | "
+                     f"{_f(_med(r['aborted'] for r in rs))} | {_pooled_errors(rs)} | "
                      f"{_f(_med(r['planning_wall_s'] for r in rs), 1)} | {_f(_med(r['wall_s'] for r in rs), 1)} | "
                      f"{_f(_med(r['sim_s'] for r in rs))} |")
-    # open-loop plans: how often the surrogate's own plan was terminal
+    opens = [(p, [r for r in default if r["problem"] == p and r["mode"] == "open"]) for p in problems]
     L += ["", "Open-loop plans that were TERMINAL on the surrogate (before Box2D executed them): "
-          + "; ".join(f"{p} {sum(r.get('plan_solved', False) for r in rs)}/{len(rs)}"
-                      for p in problems
-                      for rs in [[r for r in default if r['problem'] == p and r['mode'] == 'open']] if rs) + "."]
-    # variants
-    vprob = [p for p in ("sorting-24", "singulate-33") if any(r["problem"] == p and r["variant"] != "default"
-                                                              for r in records)]
+          + "; ".join(f"{p} {sum(r.get('plan_solved', False) for r in rs)}/{len(rs)}" for p, rs in opens if rs)
+          + "."]
+    vprob = [p for p in ("sorting-24", "singulate-33")
+             if any(r["problem"] == p and r["variant"] in CONFIG_VARIANTS[1:] for r in records)]
     if vprob:
-        L += ["", "### Variants (closed loop, seeds 0–9)", "",
-              "What each choice buys: `replan-every-push` sets `deviation_m = inf` (ILS replans after every push, "
-              "3 s budget each); `no-repair` sets `repair = False` (a deviation goes straight to a replan); "
-              "`default` is the default config (its runs of seeds 0–9 from the table above).", "",
-              "| problem | variant | success [95% Wilson] | median pushes | median replans | median repairs | "
-              "median aborted | median planning wall (s) | median wall (s) | median simulated (s) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
-        for p in vprob:
-            for v in VARIANTS:
-                rs = [r for r in records if r["problem"] == p and r["mode"] == "closed" and r["variant"] == v
-                      and r["seed"] < 10]
-                if not rs:
-                    continue
-                L.append(f"| {p} | {v} | {_success(rs)} | {_f(_med(r['pushes_sent'] for r in rs))} | "
-                         f"{_f(_med(r['replans'] for r in rs))} | {_f(_med(r['repairs'] for r in rs))} | "
-                         f"{_f(_med(r['aborted'] for r in rs))} | {_f(_med(r['planning_wall_s'] for r in rs), 1)} | "
-                         f"{_f(_med(r['wall_s'] for r in rs), 1)} | {_f(_med(r['sim_s'] for r in rs))} |")
-    # failures
+        L += ["", "### Variants: what the loop's choices buy (closed loop, seeds 0–9)", ""]
+        L += _variant_table(records, vprob, CONFIG_VARIANTS,
+                            "`replan-every-push`: `deviation_m = inf` (ILS replans after every push, 3 s budget "
+                            "each, stopping early at TERMINAL on the surrogate); `no-repair`: `repair = False` (a "
+                            "deviation goes straight to a replan); `default`: the default config (its seeds 0–9 "
+                            "from the table above).")
+    nprob = [p for p in ("singulate-33", "separate-25", "character")
+             if any(r["problem"] == p and r["variant"] in NOISE_VARIANTS[1:] for r in records)]
+    if nprob:
+        L += ["", "### Variants: what the observation noise costs (closed loop, default config, seeds 0–9)", ""]
+        L += _variant_table(records, nprob, NOISE_VARIANTS,
+                            f"`noise-avg-10`: noise σ / √10 ({NOISE_M * 1e3 / math.sqrt(10):.2f} mm, "
+                            f"{NOISE_RAD / math.sqrt(10):.4f} rad), what averaging 10 frames of the resting "
+                            "blocks would give; `noise-free`: exact observations; `default`: σ = "
+                            f"{NOISE_M * 1e3:g} mm, {NOISE_RAD:g} rad.")
     fails = sorted((r for r in records if not r["solved"]),
-                   key=lambda r: (r["variant"] != "default", r["problem"], r["mode"], r["seed"]))
+                   key=lambda r: (r["variant"] != "default", r["variant"], r["mode"], r["problem"], r["seed"]))
     L += ["", "### Runs not solved", ""]
     if not fails:
         L.append("None.")
     else:
-        cls = Counter((r["variant"], r["mode"], _reason_class(r)) for r in fails)
-        L += ["| variant | mode | why | runs |", "|---|---|---|---|"]
-        L += [f"| {v} | {m} | {c} | {n} |" for (v, m, c), n in sorted(cls.items())]
-        L += ["", "| problem | letter | seed | mode | variant | objects at goal | pushes | replans | aborted | "
-              "blocks not at goal (true state) | reason |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-        for r in fails:
-            miss = r.get("missing_blocks", [])
-            where = ", ".join(f"{i} ({r['final_state'][i][0]:.1f}, {r['final_state'][i][1]:.1f})"
-                              for i in miss[:4]) + (f" +{len(miss) - 4}" if len(miss) > 4 else "")
-            reason = r.get("reason", "").replace("|", "/")
-            if len(reason) > 160:
-                reason = reason[:157] + "..."
-            L.append(f"| {r['problem']} | {r.get('letter') or ''} | {r['seed']} | {r['mode']} | {r['variant']} | "
-                     f"{r['objects_at_goal']}/{r['num_objects']} | {r['pushes_sent']} | {r['replans']} | "
-                     f"{r['aborted']} | {where} | {reason} |")
+        cls = Counter((r["variant"], r["mode"], r["problem"], _reason_class(r)) for r in fails)
+        L += ["| variant | mode | problem | why | runs |", "|---|---|---|---|---|"]
+        L += [f"| {v} | {m} | {p} | {c} | {n} |" for (v, m, p, c), n in sorted(cls.items())]
+        closed = [r for r in fails if r["mode"] == "closed"]
+        if closed:
+            L += ["", "Closed-loop runs not solved: the blocks not at goal in the TRUE final state, with how far "
+                  "beyond their tolerance they lie (mm; weighted goal distance).", "",
+                  "| problem | letter | seed | variant | objects at goal | pushes | replans | aborted | "
+                  "blocks not at goal: mm beyond tolerance | loop's reason |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+            for r in closed:
+                m = misses(r)
+                where = ", ".join(f"{i}: {e:.2f}" for i, e in m[:4]) + (f" +{len(m) - 4}" if len(m) > 4 else "")
+                reason = (r.get("reason") or "observation TERMINAL").replace("|", "/")
+                if len(reason) > 120:
+                    reason = reason[:117] + "..."
+                L.append(f"| {r['problem']} | {r.get('letter') or ''} | {r['seed']} | {r['variant']} | "
+                         f"{r['objects_at_goal']}/{r['num_objects']} | {r['pushes_sent']} | {r['replans']} | "
+                         f"{r['aborted']} | {where} | {reason} |")
     L += ["", PLANAR_END]
     return L
 

@@ -387,6 +387,23 @@ def test_brings_back_a_block_past_the_workspace_edge_with_a_wider_pusher_region(
     assert steps[-1].state[3, 0] < 21.0 - 1.0
 
 
+def test_the_goal_margin_keeps_a_state_at_the_tolerance_edge_from_counting_as_solved():
+    from rearrange_drake.core.planning.replanning import tightened
+
+    # the red blocks (ids 0, 1) 2.9 units from their goal (tolerance 3), the blue ones 2.5
+    poses = [(9 + 2.9, 9, 0), (9 - 2.9, 9, 0), (-9 + 2.5, -9, 0), (-9 - 2.5, -9, 0)]
+    task = fixed_problem(poses).make_task(0)
+    x = np.asarray(task.initial_state)
+    assert Goals(task).is_terminal(x)
+    tight = tightened(task, 0.5)
+    assert [g.tolerance for g in tight.goals] == [2.5, 2.5]
+    assert [g.tolerance for g in tightened(task, 10.0).goals] == [1.5, 1.5]  # at most half off
+    assert tightened(task, 0.0) is task
+    assert replanner(task).start(x)[0].kind == "solved"
+    d, _ = replanner(task, goal_margin=0.5).start(x)
+    assert d.kind in ("replan", "repair") and d.step is not None  # pushes them further in
+
+
 def test_replan_settings_are_checked():
     with pytest.raises(ValueError, match="deviation"):
         ReplanSettings(deviation=-1.0)

@@ -35,6 +35,9 @@ class ClosedLoopConfig:
       a margin against the surrogate's per-push error.
     - ``pusher_margin_m``: the pusher may use the table this far beyond the workspace (within
       the table), to push back blocks that real physics carried past the workspace edge.
+    - ``goal_margin_m``: plan to, and call the job done at, every goal tolerance less this
+      margin (at most half the tolerance): a margin against the estimate's error, so that a
+      state seen as solved is solved.
 
     Execution:
 
@@ -59,6 +62,7 @@ class ClosedLoopConfig:
     max_stalled_replans: int = 3
     block_margin_m: float = 0.0
     pusher_margin_m: float = 0.04
+    goal_margin_m: float = 0.0002
     settle_s: float = 0.2
     max_pushes: int = 2000
     max_sim_time_s: float = 1800.0
@@ -90,6 +94,7 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("replan_time_s", positive=True)
     nonneg("block_margin_m")
     nonneg("pusher_margin_m")
+    nonneg("goal_margin_m")
     nonneg("settle_s")
     nonneg("max_sim_time_s", positive=True)
     nonneg("first_estimate_timeout_s")

@@ -61,6 +61,9 @@ class ReplanSettings:
       (a safety margin against the model's per-push error).
     - ``pusher_bounds``: (xmin, xmax, ymin, ymax) where the pusher may go (None: the workspace);
       a robot can use the table beyond the workspace to bring back blocks pushed past its edge.
+    - ``goal_margin``: plan to, and call the job done at, every goal's tolerance less this
+      margin (at most half the tolerance), so that a state observed with some error as
+      TERMINAL is TERMINAL in truth too.
     """
 
     algorithm: str = "ils"
@@ -74,9 +77,10 @@ class ReplanSettings:
     block_margin: float = 0.0
     pusher_bounds: tuple[float, float, float, float] | None = None
     engine: str = "quasistatic"
+    goal_margin: float = 0.0
 
     def __post_init__(self):
-        for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin"):
+        for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin", "goal_margin"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0 and not math.isnan(v)):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
@@ -133,11 +137,11 @@ class Replanner:
     """
 
     def __init__(self, task: Task, settings: ReplanSettings | None = None, *, seed: int = 0):
-        self.task = task
         self.settings = settings or ReplanSettings()
-        self.seed = int(seed)
         s = self.settings
-        self.planner = Planner(task, algorithm=s.algorithm, engine=s.engine,
+        self.task = tightened(task, s.goal_margin)
+        self.seed = int(seed)
+        self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine,
                                pusher_bounds=s.pusher_bounds, block_margin=s.block_margin)
         self.goals: Goals = self.planner.engine.goals
 
@@ -278,6 +282,15 @@ class Replanner:
                 f"{'s' if stalled != 1 else ''} in a row); blocks not at goal: {where}{more}")
 
 
+def tightened(task: Task, margin: float) -> Task:
+    """``task`` with every goal's tolerance less ``margin`` (at most half of it taken off)."""
+    if margin <= 0:
+        return task
+    goals = tuple(replace(g, tolerance=float(g.tolerance) - min(float(margin), 0.5 * float(g.tolerance)))
+                  for g in task.goals)
+    return replace(task, goals=goals)
+
+
 def _best_prefix(steps) -> list[PlanStep]:
     """The prefix of ``steps`` that ends at its lowest cost."""
     if not steps:
@@ -286,4 +299,4 @@ def _best_prefix(steps) -> list[PlanStep]:
     return list(steps[:k + 1])
 
 
-__all__ = ["DECISIONS", "Decision", "LoopMemory", "ReplanSettings", "Replanner"]
+__all__ = ["DECISIONS", "Decision", "LoopMemory", "ReplanSettings", "Replanner", "tightened"]

@@ -135,6 +135,7 @@ class PushLoop(LeafSystem):
         super().__init__()
         self.task = task
         self.goals = Goals(task)
+        self.done_goals = self.goals  # the goals the run must reach (a subclass may tighten them)
         self.mpu = float(meters_per_unit)
         self.table = tuple(float(v) for v in table_xy_bounds_m)
         self.settle_s = float(settle_s)
@@ -222,7 +223,7 @@ class PushLoop(LeafSystem):
             if problem:
                 return self._finish(self._close_record(s, x), t, "failed", problem)
             s = self._close_record(s, x)
-            if self.goals.is_terminal(x):
+            if self.done_goals.is_terminal(x):
                 return self._finish(replace(s, observed=x), t, "solved", "")
             if s.status.pushes_sent >= self.max_pushes:
                 return self._finish(replace(s, observed=x), t, "failed", f"push cap reached ({self.max_pushes} pushes)")
@@ -245,7 +246,7 @@ class PushLoop(LeafSystem):
         x, problem = self._observe(est, t)
         if problem:
             return self._finish(s, t, "failed", problem)
-        if self.goals.is_terminal(x):
+        if self.done_goals.is_terminal(x):
             return self._finish(replace(s, observed=x), t, "solved", "")
         return self._apply(s, x, t, *self.start(x, t))
 

@@ -29,7 +29,8 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           deviation_rad=config.deviation_rad, repair=config.repair,
                           first_plan_time_s=config.first_plan_time_s, replan_time_s=config.replan_time_s,
                           max_iterations=config.max_iterations, max_stalled_replans=config.max_stalled_replans,
-                          block_margin=config.block_margin_m / mpu, pusher_bounds=pusher)
+                          block_margin=config.block_margin_m / mpu, pusher_bounds=pusher,
+                          goal_margin=config.goal_margin_m / mpu)
 
 
 class RearrangementPlanner(PushLoop):
@@ -64,6 +65,7 @@ class RearrangementPlanner(PushLoop):
         self.settings = replan_settings(config, meters_per_unit=meters_per_unit, problem=task.problem,
                                         table_xy_bounds_m=table_xy_bounds_m)
         self.replanner = Replanner(task, self.settings, seed=seed)
+        self.done_goals = self.replanner.goals  # solved only within the tightened tolerances
 
     def warmup(self) -> float:
         """Load (or compile) the surrogate's kernels; returns the seconds it took."""
