@@ -65,14 +65,17 @@ MODES = ("open", "closed")
 VARIANTS = {
     # name: ClosedLoopConfig changes
     "default": {},
-    "replan-every-push": {"deviation_m": math.inf},
+    # deviation 0 and no repair: every push after the first plan is a replan
+    "replan-every-push": {"deviation_m": 0.0, "deviation_rad": 0.0, "repair": False},
+    # the deviation test off (position): the plan is followed while yaw errors stay within 0.2 rad
+    "deviation-inf": {"deviation_m": math.inf},
     "no-repair": {"repair": False},
     # default settings, less observation noise (what the noise costs):
     "noise-free": {},
     "noise-avg-10": {},  # sigma / sqrt(10): what averaging 10 frames of the resting blocks would give
 }
 NOISE_SCALE = {"noise-free": 0.0, "noise-avg-10": 1.0 / math.sqrt(10.0)}
-CONFIG_VARIANTS = ("default", "replan-every-push", "no-repair")
+CONFIG_VARIANTS = ("default", "replan-every-push", "no-repair", "deviation-inf")
 NOISE_VARIANTS = ("default", "noise-avg-10", "noise-free")
 PLANAR_BEGIN = "<!-- closed_loop.py report: planar begin -->"
 PLANAR_END = "<!-- closed_loop.py report: planar end -->"

@@ -14,6 +14,8 @@ import math
 import sys
 import time
 
+import numpy as np
+
 from ..core.errors import InputError
 from ..core.planning import ALGORITHMS
 from ..robot.scenario import ESTIMATORS
@@ -139,6 +141,9 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
     viz = None
     if meshcat is not None:
         AddGoalMarkers(meshcat, spec.task, spec.meters_per_unit)
+        # look at the table from the side opposite the arm, a little above it
+        x0, x1, y0, y1 = spec.table_xy_bounds_m
+        meshcat.SetCameraPose(np.array([0.0, y1 + 0.35, 0.55]), np.array([0.0, 0.0, 0.0]))
         viz = diagram.GetSubsystemByName("meshcat_visualizer")
         if args.record is not None:
             viz.StartRecording(bool(args.meshcat))
