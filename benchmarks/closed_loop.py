@@ -73,10 +73,14 @@ VARIANTS = {
     # default settings, less observation noise (what the noise costs):
     "noise-free": {},
     "noise-avg-10": {},  # sigma / sqrt(10): what averaging 10 frames of the resting blocks would give
+    # default settings, the AprilTag estimator's measured error (benchmarks/perception.md:
+    # 0.028 mm and 0.16 deg mean on rendered scenes) as the noise
+    "apriltag-noise": {},
 }
+NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 NOISE_SCALE = {"noise-free": 0.0, "noise-avg-10": 1.0 / math.sqrt(10.0)}
 CONFIG_VARIANTS = ("default", "replan-every-push", "no-repair", "deviation-inf")
-NOISE_VARIANTS = ("default", "noise-avg-10", "noise-free")
+NOISE_VARIANTS = ("default", "apriltag-noise", "noise-avg-10", "noise-free")
 PLANAR_BEGIN = "<!-- closed_loop.py report: planar begin -->"
 PLANAR_END = "<!-- closed_loop.py report: planar end -->"
 PLANAR_HEADING = "## Planar proxy (Box2D world)"
@@ -135,7 +139,7 @@ def run_one(spec: dict) -> dict:
     mpu, table = station.meters_per_unit, station.table_xy_bounds_m
     config = _config(variant)
     scale = NOISE_SCALE.get(variant, 1.0)
-    noise_m, noise_rad = NOISE_M * scale, NOISE_RAD * scale
+    noise_m, noise_rad = NOISE_ABSOLUTE.get(variant, (NOISE_M * scale, NOISE_RAD * scale))
     world = PlanarPushWorld(task=task, meters_per_unit=mpu, table_xy_bounds_m=table, engine=WORLD_ENGINE,
                             push_duration_s=PUSH_DURATION_S, noise_m=noise_m, noise_rad=noise_rad, seed=seed)
     compile_s = world.warmup()
@@ -431,10 +435,13 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "python benchmarks/closed_loop.py planar --trials 10 --problems sorting-24,singulate-33 "
          "--variant replan-every-push",
          "python benchmarks/closed_loop.py planar --trials 10 --problems sorting-24,singulate-33 --variant no-repair",
+         "python benchmarks/closed_loop.py planar --trials 10 --problems sorting-24,singulate-33 --variant deviation-inf",
          "python benchmarks/closed_loop.py planar --trials 10 --problems singulate-33,separate-25,character "
          "--variant noise-avg-10",
          "python benchmarks/closed_loop.py planar --trials 10 --problems singulate-33,separate-25,character "
          "--variant noise-free",
+         "python benchmarks/closed_loop.py planar --trials 20 --problems singulate-33,separate-25,character,"
+         "sorting-24 --variant apriltag-noise --modes closed",
          "python benchmarks/closed_loop.py report",
          "```", "",
          f"- Machine: {machine.get('cpu', '?')}, {machine.get('nproc', '?')} cores (`nproc`), Python "
@@ -461,15 +468,21 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "error accumulates along the plan; closed loop against the prediction from the last (re)plan or "
          "repair.", "",
          "### Open vs closed loop (default settings)", "",
+         "Rows `closed, apriltag-noise`: the same closed loop with the estimator's error measured on rendered "
+         f"scenes as the noise (σ = {NOISE_ABSOLUTE['apriltag-noise'][0] * 1e3:g} mm, "
+         f"{NOISE_ABSOLUTE['apriltag-noise'][1]:g} rad).", "",
          "| problem | mode | success [95% Wilson] | objects at goal | median pushes | median replans / repairs "
          "/ aborted | prediction error median / p90 (mm) | median planning wall (s) | median wall (s) | "
          "median simulated (s) |",
          "|---|---|---|---|---|---|---|---|---|---|"]
     for p in problems:
-        for mode in MODES:
-            rs = sorted((r for r in default if r["problem"] == p and r["mode"] == mode), key=lambda r: r["seed"])
+        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "apriltag-noise")):
+            rs = sorted((r for r in records if r["problem"] == p and r["mode"] == mode and r["variant"] == variant),
+                        key=lambda r: r["seed"])
             if not rs:
                 continue
+            if variant != "default":
+                mode = f"closed, {variant}"
             og = sum(r["objects_at_goal"] for r in rs) / max(1, sum(r["num_objects"] for r in rs))
             L.append(f"| {p} | {mode} | {_success(rs)} | {100 * og:.1f}% | {_f(_med(r['pushes_sent'] for r in rs))} | "
                      f"{_f(_med(r['replans'] for r in rs))} / {_f(_med(r['repairs'] for r in rs))} / "
@@ -485,15 +498,21 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
     if vprob:
         L += ["", "### Variants: what the loop's choices buy (closed loop, seeds 0–9)", ""]
         L += _variant_table(records, vprob, CONFIG_VARIANTS,
-                            "`replan-every-push`: `deviation_m = inf` (ILS replans after every push, 3 s budget "
-                            "each, stopping early at TERMINAL on the surrogate); `no-repair`: `repair = False` (a "
-                            "deviation goes straight to a replan); `default`: the default config (its seeds 0–9 "
-                            "from the table above).")
-    nprob = [p for p in ("singulate-33", "separate-25", "character")
-             if any(r["problem"] == p and r["variant"] in NOISE_VARIANTS[1:] for r in records)]
+                            "`replan-every-push`: `deviation_m = 0`, `deviation_rad = 0`, `repair = False`, so "
+                            "every push after the first plan comes from an ILS replan (3 s budget each, stopping "
+                            "early at TERMINAL on the surrogate); `no-repair`: `repair = False` (a deviation goes "
+                            "straight to a replan); `deviation-inf`: `deviation_m = inf`, which in `Replanner` "
+                            "means the position test never fails: the plan is followed until a yaw error over "
+                            "0.2 rad, an aborted push or the plan's end (the `ReplanSettings` docstring says inf "
+                            "replans after every push; the code does the opposite); `default`: the default config "
+                            "(its seeds 0–9 from the table above).")
+    nprob = [p for p in problems if any(r["problem"] == p and r["variant"] in NOISE_VARIANTS[1:] for r in records)]
     if nprob:
         L += ["", "### Variants: what the observation noise costs (closed loop, default config, seeds 0–9)", ""]
+        am, ar = NOISE_ABSOLUTE["apriltag-noise"]
         L += _variant_table(records, nprob, NOISE_VARIANTS,
+                            f"`apriltag-noise`: σ = {am * 1e3:g} mm, {ar:g} rad (the AprilTag estimator's error on "
+                            "rendered scenes, benchmarks/perception.md: 0.028 mm and 0.16° mean); "
                             f"`noise-avg-10`: noise σ / √10 ({NOISE_M * 1e3 / math.sqrt(10):.2f} mm, "
                             f"{NOISE_RAD / math.sqrt(10):.4f} rad), what averaging 10 frames of the resting "
                             "blocks would give; `noise-free`: exact observations; `default`: σ = "

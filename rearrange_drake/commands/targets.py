@@ -31,7 +31,14 @@ def load_target(target: str):
     try:
         resolve_scenario_path(target)
     except InputError:
-        load_problem(target)  # raises a one-line InputError for unknown names
+        try:
+            load_problem(target)
+        except InputError:
+            from ..robot.scenario import scenarios_dir
+
+            shipped = ", ".join(sorted(q.stem for q in scenarios_dir().glob("*.yaml")))
+            raise InputError(target, "", f"no such scenario or problem (shipped scenarios: {shipped}; "
+                                         f"`rearrange problems` lists the problems)") from None
         return LoadScenario(data=json.dumps({"problem": target}))
     return LoadScenario(filename=target)
 
