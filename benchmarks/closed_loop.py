@@ -256,7 +256,17 @@ def _cut_partial_line(path: Path) -> None:
 
 
 def _worker_init() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's
+    try:  # Linux: a worker ends with its parent (no orphan left running if the parent is killed)
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _sigterm(signum, frame):
+    raise SystemExit(128 + signum)  # through the cleanup below, which stops the workers
 
 
 def cmd_planar(args) -> int:
@@ -287,6 +297,7 @@ def cmd_planar(args) -> int:
           f"on {args.workers} worker(s)", flush=True)
     if not todo:
         return 0
+    signal.signal(signal.SIGTERM, _sigterm)
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx, initializer=_worker_init)
     t0 = time.monotonic()
