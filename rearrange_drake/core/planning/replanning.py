@@ -49,7 +49,8 @@ class ReplanSettings:
 
     - ``algorithm``: ``ils`` or ``egreedy`` (the problem's parameters for either).
     - ``deviation`` / ``deviation_rad``: the largest position / yaw error of any block against
-      the prediction for which the plan is still followed. ``inf`` replans after every push.
+      the prediction for which the plan is still followed. ``0`` (both) replans or repairs after
+      every push; ``inf`` never counts as diverged.
     - ``repair``: try re-simulating the rest of the plan before replanning.
     - ``first_plan_time_s``: budget of the first plan (None: the problem's time limit);
       ``replan_time_s``: budget of each later replan; ``max_iterations``: a cap on policy
