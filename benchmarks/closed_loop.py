@@ -37,19 +37,19 @@ import dataclasses  # noqa: E402
 import datetime  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
-import multiprocessing  # noqa: E402
 import platform  # noqa: E402
 import re  # noqa: E402
-import signal  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections import Counter  # noqa: E402
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait  # noqa: E402
+from concurrent.futures import FIRST_COMPLETED, wait  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from rearrange_drake.bench.executors import (Terminated, call_picklable, sigterm_raises, start_pool,  # noqa: E402
+                                             stop_pool)
 from rearrange_drake.bench.spec import PAPER_PROBLEMS, check_problems, trial_specs  # noqa: E402
 from rearrange_drake.bench.stats import median, wilson_interval  # noqa: E402
 
@@ -255,20 +255,6 @@ def _cut_partial_line(path: Path) -> None:
                 f.truncate(end)
 
 
-def _worker_init() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's
-    try:  # Linux: a worker ends with its parent (no orphan left running if the parent is killed)
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-def _sigterm(signum, frame):
-    raise SystemExit(128 + signum)  # through the cleanup below, which stops the workers
-
-
 def cmd_planar(args) -> int:
     problems = check_problems([p.strip() for p in args.problems.split(",") if p.strip()])
     if args.variant not in VARIANTS:
@@ -297,14 +283,21 @@ def cmd_planar(args) -> int:
           f"on {args.workers} worker(s)", flush=True)
     if not todo:
         return 0
-    signal.signal(signal.SIGTERM, _sigterm)
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx, initializer=_worker_init)
+    try:
+        with sigterm_raises():  # SIGTERM stops the workers on the way out; they also end if this process is killed
+            return _run_pool(args, out, todo)
+    except Terminated as exc:
+        print(f"closed_loop planar: terminated (SIGTERM); finished runs are kept in {out}", flush=True)
+        return 128 + exc.signum
+
+
+def _run_pool(args, out: Path, todo: list[dict]) -> int:
+    pool = start_pool(args.workers)
     t0 = time.monotonic()
     n_done = n_solved = 0
     errors = 0
     try:
-        futures = {pool.submit(run_one, s): s for s in todo}
+        futures = {pool.submit(call_picklable, run_one, s): s for s in todo}
         pending_f = set(futures)
         while pending_f:
             finished, pending_f = wait(pending_f, return_when=FIRST_COMPLETED)
@@ -326,9 +319,7 @@ def cmd_planar(args) -> int:
                       f"aborted {rec['aborted']} wall {rec['wall_s']:.0f}s"
                       + (f" ({rec['reason']})" if rec["reason"] else ""), flush=True)
     except BaseException:
-        for p in list(getattr(pool, "_processes", {}).values()):
-            p.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
+        stop_pool(pool)
         raise
     pool.shutdown(wait=True)
     print(f"closed_loop planar: {n_done} runs finished ({n_solved} solved), {errors} errors, "

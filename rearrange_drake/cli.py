@@ -16,6 +16,7 @@ from typing import Any, Sequence, TextIO
 
 from .commands.options import check_writable, int_at_least, output_path, positive_number, positive_seconds
 from .core.errors import InputError
+from .core.initial_states import PlacementError
 
 PROG = "rearrange"
 EXIT_SOLVED, EXIT_UNSOLVED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -164,8 +165,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     info = (lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     info(f"{problem.name}: {problem.num_blocks} blocks, {args.algorithm} on {planner.engine.name}, seed {args.seed}")
     compile_s = planner.warmup()
-    info(f"kernels {'compiled' if compile_s > 5.0 else 'loaded'} in {compile_s:.2f} s "
-         f"(not counted in planning time)")
+    what = ("kernels " + ("compiled" if compile_s > 5.0 else "loaded") if planner.engine.name == "quasistatic"
+            else f"{planner.engine.name} engine set up")  # only the surrogate has push kernels
+    info(f"{what} in {compile_s:.2f} s (not counted in planning time)")
 
     progress = Progress(sys.stderr, planner.engine.goals.num_constrained, enabled=not args.quiet)
     try:
@@ -190,9 +192,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
                           f"{result.planning_time_s:.2f} s")
         info(f"wrote {args.render}")
 
-    rate = result.rollouts / result.planning_time_s if result.planning_time_s > 0 else 0.0
+    busy_s = result.planning_time_s + result.shortening_time_s
+    rate = result.rollouts / busy_s if busy_s > 0 else 0.0
+    shortened = ("" if result.pushes_before_shortening is None else
+                 f" ({result.pushes_before_shortening} before {result.shortening_time_s:.2f} s of shortening)")
     print(f"{'solved' if result.solved else 'NOT solved'}: {problem.name} seed {args.seed}, "
-          f"{result.objects_at_goal}/{result.num_objects} objects at goal, {result.num_pushes} pushes, "
+          f"{result.objects_at_goal}/{result.num_objects} objects at goal, {result.num_pushes} pushes{shortened}, "
           f"cost {result.cost:.3f}, planning {result.planning_time_s:.2f} s, {rate:.0f} rollouts/s", flush=True)
     return EXIT_SOLVED if result.solved else EXIT_UNSOLVED
 
@@ -250,6 +255,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 0
     try:
         return args.func(args)
+    except PlacementError as exc:  # a seed whose initial state cannot be placed: this run's failure
+        print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr, flush=True)
+        return EXIT_UNSOLVED
     except InputError as exc:  # includes ProblemError
         return _error(str(exc))
     except ValueError as exc:

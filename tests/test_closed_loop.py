@@ -179,13 +179,16 @@ def test_an_estimator_that_stops_fails_the_run_instead_of_waiting_forever():
 
 
 def test_unreachable_goals_fail_with_the_stall_reason():
-    # red's goal lies in the out-of-bounds band, where no push may leave a block
+    # red's goal lies in the out-of-bounds band, where no push may leave a block (the parser
+    # refuses such a goal, so it is moved there after loading)
     problem = make_problem([{"name": "red", "count": 1}, {"name": "blue", "count": 1}],
-                           [{"blocks": {"class": "red"}, "type": "euclidean", "points": [[19.5, 0, 0]],
+                           [{"blocks": {"class": "red"}, "type": "euclidean", "points": [[16, 0, 0]],
                              "weights": [1, 1, 0], "tolerance": 0.5},
                             {"blocks": {"class": "blue"}, "type": "euclidean", "points": [[-8, 0, 0]],
                              "weights": [1, 1, 0], "tolerance": 4}],
                            initial={"poses": [[0, 5, 0], [-8, -10, 0]]})
+    red = replace(problem.goal_specs[0], points=np.array([[19.5, 0.0, 0.0]]))
+    problem = replace(problem, goal_specs=(red, *problem.goal_specs[1:]))
     task = problem.make_task(0)
     cfg = ClosedLoopConfig(first_plan_time_s=0.5, replan_time_s=0.3, max_iterations=300, max_stalled_replans=2,
                            max_sim_time_s=300.0)
@@ -274,16 +277,17 @@ def test_a_diverged_state_is_repaired_or_replanned(repair):
     again = r.resimulate(seen, (d1.step,))
     assert again and np.allclose(again[0].state, d1.step.state)
 
-    # follow the plan until no push of the rest touches block 2, then nudge block 2 (it
-    # stays within its goal's tolerance): the rest of the plan still solves, so it is repaired
+    # follow the plan until no push of the rest touches block 2, then nudge block 2 towards
+    # its goal (it stays within tolerance; a shortened plan may leave it near the edge): the
+    # rest of the plan still solves, so it is repaired
     while mem.sent.push.block == 2 or any(st.push.block == 2 for st in mem.plan):
         d, mem = r.after_push(mem.sent.state, mem, aborted=False)
         assert d.kind == "follow"
     seen = mem.sent.state.copy()
     _, target = goals.status(seen)
-    away = seen[2, :2] - target[2, :2]
-    norm = float(np.hypot(*away))
-    seen[2, :2] += 3 * DEV * (away / norm if norm > 1e-6 else np.array([1.0, 0.0]))
+    toward = target[2, :2] - seen[2, :2]
+    norm = float(np.hypot(*toward))
+    seen[2, :2] += 3 * DEV * (toward / norm if norm > 1e-6 else np.array([1.0, 0.0]))
     assert goals.status(seen)[0][2]
     d2, mem2 = r.after_push(seen, mem, aborted=False)
     assert d2.deviation == pytest.approx(3 * DEV)

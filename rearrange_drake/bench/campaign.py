@@ -1,4 +1,12 @@
-"""Run a campaign into a results folder, resuming whatever it already holds."""
+"""Run a campaign into a results folder, resuming whatever it already holds.
+
+A trial that raised is recorded as failed (its record has ``error``; see
+:mod:`~rearrange_drake.bench.trial`): it counts as a trial not solved and is kept on
+resume like any finished trial (drawing and planning are deterministic for a seed). A
+record marked ``bad_input`` is not kept: it stops the campaign with an
+:class:`InputError`. A trial lost to the executor itself (e.g. a worker process killed)
+is reported, not recorded, and runs again on resume.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, TextIO
 
+from ..core.errors import InputError
 from .results import CampaignFolder, pending
 from .spec import TrialSpec
 
@@ -19,7 +28,8 @@ class CampaignSummary:
     skipped: int  # finished before this call
     finished: int  # finished in this call
     solved: int  # of all finished trials, old and new
-    errors: list[tuple[str, str]] = field(default_factory=list)  # (trial key, error)
+    errors: list[tuple[str, str]] = field(default_factory=list)  # (trial key, error): lost, not recorded
+    failed: list[tuple[str, str]] = field(default_factory=list)  # (trial key, error): recorded as failed, old and new
 
 
 class _ProgressBar:
@@ -71,8 +81,9 @@ class _ProgressBar:
 def run_campaign(folder: str, specs: list[TrialSpec], executor: Any, *, settings: dict[str, Any],
                  meta: dict[str, Any], progress: TextIO | None = sys.stderr) -> CampaignSummary:
     """Run every trial in ``specs`` that ``folder`` has not finished, appending each
-    record as it arrives. A trial that raises is reported, not recorded (it reruns on
-    resume); the others go on."""
+    record as it arrives. A trial that raised is recorded as failed and reported; the
+    others go on. Raises :class:`InputError` (after stopping the executor) for a trial
+    whose input is bad (see the module docstring)."""
     store = CampaignFolder(folder)
     finished = store.open(settings, meta)
     keys = {s.key for s in specs}
@@ -80,12 +91,19 @@ def run_campaign(folder: str, specs: list[TrialSpec], executor: Any, *, settings
     todo = pending(specs, finished)
     bar = _ProgressBar(progress, len(specs), len(done_here), sum(bool(r.get("solved")) for r in done_here.values()),
                        getattr(executor, "workers", 1))
-    summary = CampaignSummary(total=len(specs), skipped=len(done_here), finished=0, solved=0)
+    summary = CampaignSummary(total=len(specs), skipped=len(done_here), finished=0, solved=0,
+                              failed=[(k, error_text(r)) for k, r in done_here.items() if r.get("error") is not None])
 
     def on_record(spec: TrialSpec, record: dict[str, Any]) -> None:
+        if record.get("error") is not None and record.get("bad_input"):
+            raise InputError("", "", record["error"])
         store.append(record)
         summary.finished += 1
         bar.update(bool(record["solved"]))
+        if record.get("error") is not None:
+            summary.failed.append((spec.key, error_text(record)))
+            if progress is not None:
+                progress.write(f"\ntrial {spec.key} failed: {error_text(record)}\n")
 
     def on_error(spec: TrialSpec, exc: BaseException) -> None:
         summary.errors.append((spec.key, f"{type(exc).__name__}: {exc}"))
@@ -101,3 +119,8 @@ def run_campaign(folder: str, specs: list[TrialSpec], executor: Any, *, settings
         bar.close()
     summary.solved = bar.solved
     return summary
+
+
+def error_text(record: dict[str, Any]) -> str:
+    """``Type: message`` of a failed trial's record."""
+    return f"{record.get('error_type') or 'Error'}: {record.get('error')}"

@@ -58,28 +58,81 @@ def _fmt_time(t: float) -> str:
     return "not solved" if math.isinf(t) else f"{t:.1f}"
 
 
+def failed(r: dict[str, Any]) -> bool:
+    """Whether a trial record is of a trial that failed with an error (it raised)."""
+    return r.get("error") is not None
+
+
 def summarize(rs: list[dict[str, Any]]) -> dict[str, Any]:
-    """The statistics of one (problem, algorithm) group of trial records."""
+    """The statistics of one (problem, algorithm) group of trial records.
+
+    A trial that failed with an error counts as a trial not solved (in the success rate
+    and the time quantiles); objects at goal, pushes and rollouts are over the trials
+    that ran (``ran``)."""
     n = len(rs)
+    ran = [r for r in rs if not failed(r)]
     solved = sum(bool(r["solved"]) for r in rs)
     lo, hi = wilson_interval(solved, n)
     times = [r["time_to_solve_s"] if r["solved"] else None for r in rs]
-    frac = [r["objects_at_goal"] / r["num_objects"] for r in rs]
-    objs = sorted({r["num_objects"] for r in rs})
-    blocks = sorted({r["num_blocks"] for r in rs})
-    pfs = sorted({r["packing_factor"] for r in rs})
+    frac = [r["objects_at_goal"] / r["num_objects"] for r in ran]
+    objs = sorted({r["num_objects"] for r in ran})
+    blocks = sorted({r["num_blocks"] for r in rs if r.get("num_blocks") is not None})
+    pfs = sorted({r["packing_factor"] for r in rs if r.get("packing_factor") is not None})
+    limits = [r["time_limit_s"] for r in rs if r.get("time_limit_s") is not None]
     return {
         "trials": n, "solved": solved, "rate": solved / n if n else math.nan, "wilson": (lo, hi),
-        "objects_at_goal_pct": 100.0 * float(np.mean(frac)) if n else math.nan,
+        "errors": n - len(ran), "ran": len(ran),
+        "objects_at_goal_pct": 100.0 * float(np.mean(frac)) if ran else math.nan,
         "median_time_s": censored_quantile(times, 0.5), "p90_time_s": censored_quantile(times, 0.9),
-        "median_pushes": float(np.median([r["pushes"] for r in rs])) if n else math.nan,
-        "median_pushes_solved": float(np.median([r["pushes"] for r in rs if r["solved"]])) if solved else math.nan,
-        "median_rollouts": float(np.median([r["rollouts"] for r in rs])) if n else math.nan,
-        "time_limit_s": max(r["time_limit_s"] for r in rs),
+        "median_pushes": float(np.median([r["pushes"] for r in ran])) if ran else math.nan,
+        "median_pushes_solved": float(np.median([r["pushes"] for r in ran if r["solved"]])) if solved else math.nan,
+        "median_rollouts": float(np.median([r["rollouts"] for r in ran])) if ran else math.nan,
+        **_plan_lengths([r for r in ran if r["solved"]]),
+        "time_limit_s": max(limits) if limits else math.nan,
         "objects": objs, "blocks": blocks, "pf": pfs,
         "peak_rss_mb": max(r.get("peak_rss_mb", 0.0) for r in rs),
         "letters": sorted({r["letter"] for r in rs if r.get("letter")}),
     }
+
+
+def _plan_lengths(rs: list[dict[str, Any]]) -> dict[str, float]:
+    """Plan length and pusher path over solved trials (records that carry them)."""
+    def quantile(key: str, q: float, rows) -> float:
+        v = [r[key] for r in rows if r.get(key) is not None]
+        return float(np.quantile(v, q)) if v else math.nan
+
+    with_path = [r for r in rs if r.get("path_push") is not None]
+    return {
+        "p90_pushes_solved": quantile("pushes", 0.9, rs),
+        "median_path_solved": (float(np.median([r["path_push"] + r["path_transit"] for r in with_path]))
+                               if with_path else math.nan),
+        "median_transit_solved": quantile("path_transit", 0.5, with_path),
+        "median_pushes_before_shortening": quantile("pushes_before_shortening", 0.5, rs),
+        "median_shortening_s": quantile("shortening_time_s", 0.5, with_path),
+    }
+
+
+def _lengths_table(algorithm: str, problems: list[str], groups) -> list[str]:
+    """Plan length and pusher path (length units of each problem) over solved trials."""
+    rows = []
+    for p in problems:
+        rs = groups.get((p, algorithm))
+        if not rs:
+            continue
+        s = summarize(rs)
+        if math.isnan(s["median_path_solved"]):
+            continue
+        rows.append(f"| {p} | {s['solved']} | {_fmt_count(s['median_pushes_solved'])} | "
+                    f"{_fmt_count(s['p90_pushes_solved'])} | {_fmt_count(s['median_pushes_before_shortening'])} | "
+                    f"{_fmt_count(s['median_path_solved'])} | {_fmt_count(s['median_transit_solved'])} | "
+                    f"{_fmt_time(s['median_shortening_s'])} |")
+    if not rows:
+        return []
+    return ["", f"Plan length and pusher path, {ALGO_LABEL.get(algorithm, algorithm)} "
+            "(solved trials; path in each problem's length units: pushing plus transit between pushes):", "",
+            "| problem | solved | median pushes | p90 pushes | median pushes before shortening | "
+            "median path | median transit | median shortening (s) |",
+            "|---|---|---|---|---|---|---|---|", *rows]
 
 
 def _fmt_count(v: float) -> str:
@@ -87,11 +140,16 @@ def _fmt_count(v: float) -> str:
 
 
 def _objects_cell(s: dict[str, Any]) -> str:
-    o, b, pf = s["objects"], s["blocks"], s["pf"]
-    os_ = f"{o[0]}" if len(o) == 1 else f"{o[0]}–{o[-1]}"
-    bs = f"{b[0]}" if len(b) == 1 else f"{b[0]}–{b[-1]}"
-    ps = f"{pf[0]:.2f}" if len(pf) == 1 else f"{pf[0]:.2f}–{pf[-1]:.2f}"
-    return f"{os_}/{bs}, {ps}"
+    def span(v: list, fmt: str) -> str:
+        if not v:
+            return "–"
+        return format(v[0], fmt) if len(v) == 1 else f"{format(v[0], fmt)}–{format(v[-1], fmt)}"
+
+    return f"{span(s['objects'], '')}/{span(s['blocks'], '')}, {span(s['pf'], '.2f')}"
+
+
+def _pct(v: float) -> str:
+    return "–" if math.isnan(v) else f"{v:.2f}%"
 
 
 def _table(algorithm: str, problems: list[str], groups) -> list[str]:
@@ -108,14 +166,15 @@ def _table(algorithm: str, problems: list[str], groups) -> list[str]:
         paper = PAPER.get(algorithm, {}).get(p)
         lo, hi = s["wilson"]
         succ = f"**{100 * s['rate']:.0f}%** ({s['solved']}/{s['trials']}) [{100 * lo:.0f}%, {100 * hi:.0f}%]"
+        trials = f"{s['trials']} ({s['errors']} failed with an error)" if s["errors"] else f"{s['trials']}"
         lines.append(
             f"| {p} | {_objects_cell(s)} | {paper[0] if paper else '–'} | "
-            f"{s['objects_at_goal_pct']:.2f}% / {f'{paper[1]:.2f}%' if paper else '–'} | {succ} | "
+            f"{_pct(s['objects_at_goal_pct'])} / {f'{paper[1]:.2f}%' if paper else '–'} | {succ} | "
             f"{paper[2] if paper else '–'} | {_fmt_time(s['median_time_s'])} / {_fmt_time(s['p90_time_s'])} | "
             f"{_fmt_count(s['median_pushes'])} / {_fmt_count(s['median_pushes_solved'])} | "
             f"{_fmt_count(s['median_rollouts'])} | "
-            f"{s['trials']} | {s['time_limit_s']:g} |")
-    return lines
+            f"{trials} | {'–' if math.isnan(s['time_limit_s']) else format(s['time_limit_s'], 'g')} |")
+    return lines + _lengths_table(algorithm, problems, groups)
 
 
 def _verdicts(problems: list[str], groups) -> list[str]:
@@ -141,21 +200,36 @@ def _verdicts(problems: list[str], groups) -> list[str]:
     return out
 
 
+def _failed_section(errored: list[dict[str, Any]], most: int = 30) -> list[str]:
+    lines = [f"### Trials that failed with an error ({len(errored)})", "",
+             "Counted as not solved above. Rerunning the campaign keeps them (the failure is the trial's "
+             "outcome for its seed); a new `--out` folder runs them again.", "",
+             "| trial | error | where |", "|---|---|---|"]
+    for r in sorted(errored, key=lambda r: (r["problem"], r["algorithm"], r["seed"]))[:most]:
+        msg = f"{r.get('error_type') or 'Error'}: {r['error']}".replace("|", "\\|")
+        lines.append(f"| {r['key']} | {msg} | {r.get('error_where') or ''} |")
+    if len(errored) > most:
+        lines.append(f"| ... | {len(errored) - most} more in trials.jsonl | |")
+    return lines + [""]
+
+
 def curves(rs: list[dict[str, Any]], grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(fraction of trials solved, mean fraction of objects at goal) at each time of
     ``grid`` (seconds). A trial's objects-at-goal holds its last traced value after
-    planning stopped."""
+    planning stopped. Trials that failed with an error count as never solved and are
+    left out of objects at goal (NaN if no trial ran)."""
     solved = np.zeros_like(grid)
     at_goal = np.zeros_like(grid)
+    ran = [r for r in rs if not failed(r)]
     for r in rs:
         if r["solved"]:
             solved += grid >= r["time_to_solve_s"]
+    for r in ran:
         tr = np.asarray(r["trace"], dtype=float).reshape(-1, 4)
         idx = np.searchsorted(tr[:, 0], grid, side="right") - 1
         vals = np.where(idx >= 0, tr[np.clip(idx, 0, None), 2], tr[0, 2])
         at_goal += vals / r["num_objects"]
-    n = max(1, len(rs))
-    return solved / n, at_goal / n
+    return solved / max(1, len(rs)), (at_goal / len(ran) if ran else np.full_like(grid, np.nan))
 
 
 def plot_curves(problems: list[str], groups, path: Path) -> None:
@@ -170,7 +244,8 @@ def plot_curves(problems: list[str], groups, path: Path) -> None:
     rows = int(math.ceil(n / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
     for ax, p in zip(axes.flat, problems):
-        limit = max(r["time_limit_s"] for a in ("ils", "egreedy") for r in groups.get((p, a), []))
+        limit = max((r["time_limit_s"] for a in ("ils", "egreedy") for r in groups.get((p, a), [])
+                     if r.get("time_limit_s") is not None), default=1.0)
         grid = np.linspace(0.0, limit, 400)
         for a, color in (("ils", "tab:blue"), ("egreedy", "tab:red")):
             rs = groups.get((p, a))
@@ -206,8 +281,10 @@ def make_report(meta: dict[str, Any], records: list[dict[str, Any]], *, out_path
         lines += ["Campaign command:", "", "```", meta["command"], "```", ""]
     if meta.get("note"):
         lines += [f"Note: {meta['note']}", ""]
+    errored = [r for r in records if failed(r)]
     lines += [f"Report: `rearrange report` over {len(records)} trials "
-              f"({sum(bool(r['solved']) for r in records)} solved).", ""]
+              f"({sum(bool(r['solved']) for r in records)} solved"
+              + (f", {len(errored)} failed with an error" if errored else "") + ").", ""]
     if m:
         lines += [f"- Our machine: {m.get('cpu', '?')}, {m.get('cores', '?')} cores, Python {m.get('python', '?')}, "
                   f"{meta.get('executor', '?')} executor with {meta.get('workers', '?')} worker(s) "
@@ -216,16 +293,20 @@ def make_report(meta: dict[str, Any], records: list[dict[str, Any]], *, out_path
     st = meta.get("settings", {})
     if st:
         ov = st.get("planner") or {}
-        regions = sorted({str(r.get("params", {}).get("block_region", "not recorded")) for r in records})
+        regions = sorted({str(r.get("params", {}).get("block_region", "not recorded")) for r in records
+                          if not failed(r)})
         lines += [f"- Settings: engine `{st.get('engine', 'quasistatic')}`; planner parameters from the problem "
                   f"files (paper section VI-B)" + (f", overridden by `{ov}`" if ov else "") +
-                  f"; block region {', '.join(regions)}" +
+                  f"; block region {', '.join(regions) or 'not recorded'}" +
                   (f"; time limit override {st['time_limit_s']} s" if st.get("time_limit_s") else "; the paper's time limits") +
                   (f"; iteration cap {st['max_iterations']}" if st.get("max_iterations") else "") + "."]
     lines += ["- Success = TERMINAL (every object within tolerance) within the time limit. Time to solve is "
               "planning time (kernel load/compile excluded); medians and 90th percentiles count unsolved trials "
               "as never solving ('not solved' when too few were). Intervals are 95% Wilson score intervals; the "
-              "paper's ± figures are as printed there (it does not say which interval).", ""]
+              "paper's ± figures are as printed there (it does not say which interval). A trial that failed with "
+              "an error (e.g. its seed's initial state could not be placed) counts as a trial not solved; it is "
+              "left out of objects at goal, pushes and rollouts, and listed under 'Trials that failed with an "
+              "error'.", ""]
     for a in ("ils", "egreedy"):
         if any(k[1] == a for k in groups):
             lines += _table(a, problems, groups) + [""]
@@ -248,6 +329,8 @@ def make_report(meta: dict[str, Any], records: list[dict[str, Any]], *, out_path
         lines.append(f"- Sorting-100, {ALGO_LABEL[a]}: largest worker peak RSS {mb:.0f} MB (a worker's peak over "
                      "all trials it ran, so an upper bound for one trial).")
     lines.append("")
+    if errored:
+        lines += _failed_section(errored)
     if plot_path is not None:
         plot_curves(problems, groups, plot_path)
         rel = os.path.relpath(plot_path, out_path.parent)

@@ -11,8 +11,10 @@ import sys
 from typing import Any
 
 from ..core.errors import InputError
+from ..core.files import load_yaml_text
+from ..core.yaml_nodes import excerpt
 
-EXIT_OK, EXIT_TRIAL_ERRORS, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_TRIAL_ERRORS, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 
 def _list(text: str) -> list[str]:
@@ -39,9 +41,11 @@ def _per_problem(text: str) -> dict[str, int]:
 def _setting(text: str) -> tuple[str, Any]:
     key, sep, value = text.partition("=")
     if not sep:
-        raise argparse.ArgumentTypeError(f"must be KEY=VALUE, got {text!r}")
-    import yaml
-    return key.strip(), yaml.safe_load(value)
+        raise argparse.ArgumentTypeError(f"must be KEY=VALUE, got {excerpt(text)}")
+    try:
+        return key.strip(), load_yaml_text(value, "--set")
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(exc.message) from None
 
 
 def register(subs) -> None:
@@ -53,8 +57,11 @@ def register(subs) -> None:
         "bench", help="run benchmark trials (problems x algorithms) into a results folder",
         description="Run trials of problems x algorithms at the paper's settings and append one JSON line per "
                     "finished trial to OUT/trials.jsonl. Rerunning the same command resumes: finished trials are "
-                    "skipped, interrupted ones rerun. Trial N of every algorithm uses seed N. Exit code 0 when "
-                    "every trial ran, 1 if some trial raised an error, 2 for bad input, 130 on Ctrl-C.")
+                    "skipped, interrupted ones rerun. Trial N of every algorithm uses seed N. A trial that raises "
+                    "(e.g. its seed's initial state cannot be placed) is recorded as failed with its error and "
+                    "counts as not solved; the others go on. Every problem file is loaded before any trial "
+                    "starts. Exit code 0 when every trial ran, 1 if some trial failed with an error, 2 for bad "
+                    "input, 130 on Ctrl-C, 143 on SIGTERM (finished trials are kept; the workers stop).")
     p.add_argument("--problems", type=_list, metavar="P1,P2,...",
                    help="problem names or YAML files; 'character' pools the 26 letters, taken in turn "
                         "(default: singulate-33,separate-25,character,sorting-24,sorting-100)")
@@ -100,9 +107,9 @@ def _machine() -> dict[str, Any]:
 
 def cmd_bench(args) -> int:
     from ..bench.campaign import run_campaign
-    from ..bench.executors import LocalExecutor, RayExecutor
+    from ..bench.executors import LocalExecutor, RayExecutor, Terminated, sigterm_raises
     from ..bench.spec import PAPER_PROBLEMS, check_algorithms, check_problems, trial_specs
-    from ..bench.trial import check_override
+    from ..bench.trial import check_override, check_problem_files
 
     problems = check_problems(args.problems or list(PAPER_PROBLEMS))
     algorithms = check_algorithms(args.algorithms)
@@ -126,6 +133,7 @@ def cmd_bench(args) -> int:
         s = list(range(args.trials_per[problem])) if problem in args.trials_per else seeds
         specs += trial_specs([problem], algorithms, s, settings)
     specs.sort(key=lambda t: (t.seed, problems.index(t.problem), algorithms.index(t.algorithm)))
+    check_problem_files(specs)  # a bad file is bad input before any worker starts
     workers = args.workers or os.cpu_count() or 1
     executor = (RayExecutor(args.ray_address, num_cpus=workers) if args.executor == "ray"
                 else LocalExecutor(workers))
@@ -133,13 +141,23 @@ def cmd_bench(args) -> int:
             else "rearrange bench ...",
             "machine": _machine(), "executor": args.executor, "workers": workers,
             "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
-    summary = run_campaign(args.out, specs, executor, settings=settings, meta=meta,
-                           progress=None if args.quiet else sys.stderr)
+    results = os.path.join(args.out, "trials.jsonl")
+    try:
+        with sigterm_raises():
+            summary = run_campaign(args.out, specs, executor, settings=settings, meta=meta,
+                                   progress=None if args.quiet else sys.stderr)
+    except Terminated:
+        print(f"rearrange: bench terminated (SIGTERM); the workers were stopped, finished trials are kept in "
+              f"{results}; rerun the same command to resume", file=sys.stderr, flush=True)
+        return EXIT_TERMINATED
+    failed = f", {len(summary.failed)} failed with an error" if summary.failed else ""
     print(f"bench: {summary.skipped + summary.finished}/{summary.total} trials finished "
-          f"({summary.skipped} from before, {summary.finished} now), {summary.solved} solved; results in "
-          f"{os.path.join(args.out, 'trials.jsonl')}", flush=True)
-    if summary.errors:
-        for key, err in summary.errors:
-            print(f"bench: trial {key} failed: {err}", file=sys.stderr)
-        return EXIT_TRIAL_ERRORS
-    return EXIT_OK
+          f"({summary.skipped} from before, {summary.finished} now), {summary.solved} solved{failed}; results in "
+          f"{results}", flush=True)
+    lines = ([f"bench: trial {key} failed (recorded): {err}" for key, err in summary.failed]
+             + [f"bench: trial {key} not run (reruns on resume): {err}" for key, err in summary.errors])
+    for line in lines[:20]:
+        print(line, file=sys.stderr)
+    if len(lines) > 20:
+        print(f"bench: ... and {len(lines) - 20} more (see `rearrange report {args.out}`)", file=sys.stderr)
+    return EXIT_TRIAL_ERRORS if summary.failed or summary.errors else EXIT_OK

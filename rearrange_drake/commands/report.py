@@ -9,7 +9,7 @@ def register(subs) -> None:
     p = subs.add_parser(
         "report", help="write a Markdown report (Tables II/III, curves) of a bench results folder",
         description="Summarize FOLDER/trials.jsonl like the paper's Tables II and III, with the paper's figures "
-                    "beside ours and 95%% Wilson intervals, and plot solved / objects at goal over time.")
+                    "beside ours and 95% Wilson intervals, and plot solved / objects at goal over time.")
     p.add_argument("folder", metavar="FOLDER", help="results folder written by `rearrange bench --out`")
     p.add_argument("--out", metavar="REPORT.md", help="report file (default FOLDER/REPORT.md)")
     p.add_argument("--plot", metavar="CURVES.png",

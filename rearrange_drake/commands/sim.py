@@ -9,11 +9,14 @@ with ``--out``, written as JSON (atomically; the per-push log is written after e
 ``--meshcat`` serves a live Meshcat (goal markers as translucent squares); ``--record`` writes a
 self-contained HTML replay. Exit code 0 when the plan ran to its end (every push done or a
 handled fault), 1 when the simulated-time cap ended it first, 2 for bad input, 130 interrupted.
+A plan made for another problem (name, blocks or problem fingerprint differ, see
+:func:`rearrange_drake.core.plan_io.check_plan_problem`) is bad input.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -44,21 +47,6 @@ def register(subparsers) -> None:
                    help="cap on simulated seconds (default: the scenario's closed_loop.max_sim_time_s)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress line; only the summary")
     p.set_defaults(func=cmd_sim)
-
-
-def check_plan(plan: dict, problem, plan_path: str) -> None:
-    """The plan must be for this problem: same name, block count and block sizes."""
-    if plan["problem"] != problem.name:
-        raise InputError(plan_path, "problem", f"plan is for problem {plan['problem']!r}, "
-                                               f"the scenario's problem is {problem.name!r}")
-    n = len(plan["initial_state"])
-    if n != problem.num_blocks:
-        raise InputError(plan_path, "initial_state", f"plan has {n} blocks, problem {problem.name!r} has "
-                                                     f"{problem.num_blocks}")
-    for i, (b, pb) in enumerate(zip(plan.get("blocks", []), problem.blocks)):
-        if "size" in b and any(abs(float(u) - float(v)) > 1e-6 for u, v in zip(b["size"], pb.size)):
-            raise InputError(plan_path, f"blocks[{i}].size", f"{b['size']} differs from the problem's "
-                                                             f"{list(pb.size)}")
 
 
 def surrogate_errors(task, final_state, predicted_state, meters_per_unit: float) -> dict:
@@ -121,8 +109,11 @@ def cmd_sim(args) -> int:
     plan = read_plan(args.plan)
     scenario = load_target(args.target)
     problem = load_problem(scenario.problem)
-    check_plan(plan, problem, str(args.plan))
-    task = task_from_plan(plan, problem_file=str(problem.source))
+    # refuses a plan made for another problem, even one of the same name (plan_io.check_plan_problem)
+    task = task_from_plan(plan, problem_file=str(problem.source), source=str(args.plan))
+    if "problem_fingerprint" not in plan:
+        print(f"rearrange: warning: {args.plan} has no problem_fingerprint (an older plan file): checked against "
+              f"the problem by name and blocks only", file=sys.stderr, flush=True)
     if args.realtime_rate is not None:
         scenario.simulator_config.target_realtime_rate = float(args.realtime_rate)
     if args.max_sim_s is not None:

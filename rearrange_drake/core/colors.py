@@ -7,6 +7,7 @@ names below. The robot layer turns the hex string into an RGB triple with :func:
 from __future__ import annotations
 
 from .errors import ProblemError
+from .yaml_nodes import excerpt
 
 NAMED_COLORS = {"red": "#d62728", "blue": "#1f77b4", "green": "#2ca02c", "yellow": "#e8c81a",
                 "orange": "#ff7f0e", "purple": "#9467bd", "grey": "#7f7f7f", "gray": "#7f7f7f",
@@ -40,7 +41,7 @@ def color_value(name: str, source: str, key: str) -> str:
         return NAMED_COLORS[name.lower()]
     if is_hex_color(name):
         return name
-    raise ProblemError(source, key, f"unknown colour {name!r} (use '#rrggbb' or one of "
+    raise ProblemError(source, key, f"unknown colour {excerpt(name)} (use '#rrggbb' or one of "
                                     f"{', '.join(sorted(NAMED_COLORS))})")
 
 
@@ -48,5 +49,5 @@ def hex_to_rgb(color: str) -> tuple[float, float, float]:
     """``#rrggbb`` (or ``rrggbb``) as an RGB triple in 0..1; ValueError otherwise."""
     c = color.lstrip("#")
     if len(c) != 6:
-        raise ValueError(f"colour must be #rrggbb, got {color!r}")
+        raise ValueError(f"colour must be #rrggbb, got {excerpt(color)}")
     return tuple(int(c[i:i + 2], 16) / 255.0 for i in (0, 2, 4))  # type: ignore[return-value]

@@ -18,6 +18,12 @@ class InputError(Exception):
         what = f"{key}: " if key else ""
         super().__init__(f"{where}{what}{message}")
 
+    def __reduce__(self):
+        # Exception pickles only ``args`` (the joined line), which this __init__ does not
+        # take; rebuild from the parts so the error survives a trip to a worker process
+        # and back (subclasses included), with any extra attributes as state.
+        return type(self), (self.source, self.key, self.message), self.__dict__
+
 
 class ProblemError(InputError):
     """An invalid problem file or problem definition."""

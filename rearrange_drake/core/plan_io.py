@@ -10,6 +10,11 @@ pusher travel actually executed (``distance``, at most ``max_distance``), whethe
 optionally, the predicted ``state`` after it. Write a plan with
 :func:`~rearrange_drake.core.files.write_json_atomic`.
 
+``problem_fingerprint`` identifies the problem the plan was made for
+(:func:`problem_fingerprint`); :func:`check_plan_problem` refuses a plan for a different
+problem, even one with the same name. Plan files written before fingerprints existed
+have none: they are checked by name, block count and block sizes only.
+
 :func:`read_plan` checks all of that and raises :class:`InputError` naming the file
 and the field; :func:`task_from_plan` rebuilds the planning task of a plan (the
 problem file with the plan's initial state), e.g. for a robot layer to execute it.
@@ -17,6 +22,7 @@ problem file with the plan's initial state), e.g. for a robot layer to execute i
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -29,7 +35,7 @@ from .errors import InputError
 from .problem_file import load_problem
 
 if TYPE_CHECKING:
-    from .problem import Task
+    from .problem import Problem, Task
 
 PLAN_FORMAT = "rearrange-plan"
 PLAN_VERSION = 1
@@ -66,6 +72,7 @@ def plan_to_json(result: Any, task: Task, *, include_states: bool = False,
         "version": PLAN_VERSION,
         "problem": problem.name,
         "problem_file": str(problem_file if problem_file is not None else problem.source),
+        "problem_fingerprint": problem_fingerprint(problem),
         "algorithm": result.algorithm,
         "engine": result.engine,
         "seed": int(result.seed),
@@ -75,6 +82,8 @@ def plan_to_json(result: Any, task: Task, *, include_states: bool = False,
         "num_blocks": int(problem.num_blocks),
         "cost": _f(result.cost),
         "planning_time_s": _f(result.planning_time_s, 4),
+        "shortening_time_s": _f(getattr(result, "shortening_time_s", 0.0), 4),
+        "pushes_before_shortening": getattr(result, "pushes_before_shortening", None),
         "compile_time_s": _f(result.compile_time_s, 4),
         "iterations": int(result.iterations),
         "rollouts": int(result.rollouts),
@@ -91,6 +100,37 @@ def plan_to_json(result: Any, task: Task, *, include_states: bool = False,
         "pushes": [_push_json(s, include_states) for s in result.steps],
         "trace": [[_f(t, 4), _f(c), int(a), int(n)] for t, c, a, n in result.trace],
     }
+
+
+def problem_fingerprint(problem: Problem) -> str:
+    """sha256 (hex) of a canonical JSON of what a plan is made for: units, workspace, pusher,
+    blocks (class, size, symmetry), the initial spec (without ``max_attempts``) and the goals.
+    Name, description, colours, planner and surrogate settings do not count; numbers count
+    to 12 significant digits."""
+    def canon(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {str(k): canon(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple, np.ndarray)):
+            return [canon(x) for x in (v.tolist() if isinstance(v, np.ndarray) else v)]
+        if isinstance(v, (bool, str)) or v is None:
+            return v
+        if isinstance(v, (int, np.integer)):
+            return int(v)
+        return float(f"{float(v):.12g}") + 0.0
+
+    ws, ini = problem.workspace, problem.initial
+    data = {
+        "units": [problem.units.length, problem.units.meters_per_unit],
+        "workspace": [ws.width, ws.height, ws.out_of_bounds],
+        "pusher": [problem.pusher.shape, problem.pusher.length, problem.pusher.thickness],
+        "blocks": [[b.cls, b.size, b.symmetry] for b in problem.blocks],
+        "initial": {"mode": ini.mode, "poses": ini.poses, "region": ini.region,
+                    "packing_factor": ini.packing_factor, "gap": ini.gap, "class_regions": ini.class_regions},
+        "goals": [[g.selector, g.selector_value, g.kind, g.points, g.weights, g.tolerance, g.unlimited]
+                  for g in problem.goal_specs],
+    }
+    text = json.dumps(canon(data), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 # --------------------------------------------------------------------------- reading
@@ -219,6 +259,10 @@ def validate_plan(data: Any, source: str = "<plan>") -> dict[str, Any]:
             _check_type(source, f"{key}.cost", p["cost"], float)
         if "state" in p:
             _check_states(source, f"{key}.state", p["state"], n)
+    if "problem_fingerprint" in data:
+        fp = data["problem_fingerprint"]
+        if not (isinstance(fp, str) and len(fp) == 64 and all(c in "0123456789abcdef" for c in fp)):
+            raise InputError(source, "problem_fingerprint", f"must be 64 lowercase hex digits, got {fp!r:.60}")
     if "trace" in data:
         _check_type(source, "trace", data["trace"], list)
         for i, row in enumerate(data["trace"]):
@@ -248,12 +292,31 @@ def plan_states(plan: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
             np.asarray(plan["final_state"], dtype=np.float64))
 
 
-def task_from_plan(plan: dict[str, Any], problem_file: str | None = None) -> Task:
+def check_plan_problem(plan: dict[str, Any], problem: Problem, source: str = "<plan>") -> None:
+    """Raise InputError (naming the plan file ``source``) unless ``plan`` was made for
+    ``problem``: the same name, block count and block sizes and, when the plan records a
+    ``problem_fingerprint``, the same fingerprint (older plans without one pass on the rest)."""
+    if plan["problem"] != problem.name:
+        raise InputError(source, "problem", f"plan is for problem {plan['problem']!r:.60}, "
+                                            f"not {problem.name!r:.60}")
+    n = len(plan["initial_state"])
+    if n != problem.num_blocks:
+        raise InputError(source, "initial_state", f"plan has {n} blocks, problem {problem.name!r:.60} has "
+                                                  f"{problem.num_blocks}")
+    for i, (b, pb) in enumerate(zip(plan.get("blocks", []), problem.blocks)):
+        if "size" in b and any(abs(float(u) - float(v)) > 1e-6 for u, v in zip(b["size"], pb.size)):
+            raise InputError(source, f"blocks[{i}].size", f"{b['size']} differs from the problem's {list(pb.size)}")
+    if "problem_fingerprint" in plan and plan["problem_fingerprint"] != problem_fingerprint(problem):
+        raise InputError(source, "problem_fingerprint",
+                         f"the problem {problem.name!r:.60} ({problem.source}) differs from the one this plan was "
+                         f"made for (blocks, goals, workspace, pusher or initial state changed); plan it again")
+
+
+def task_from_plan(plan: dict[str, Any], problem_file: str | None = None, source: str = "<plan>") -> Task:
     """The task a plan was made for: its problem file (or ``problem_file``) with the
-    plan's initial state (goals resolved against it)."""
+    plan's initial state (goals resolved against it). Raises InputError naming the plan
+    file ``source`` when the problem is not the plan's (:func:`check_plan_problem`)."""
     problem = load_problem(problem_file or plan["problem_file"])
+    check_plan_problem(plan, problem, source)
     initial, _ = plan_states(plan)
-    if len(initial) != problem.num_blocks:
-        raise InputError(problem.source, "blocks",
-                         f"the problem has {problem.num_blocks} blocks but the plan has {len(initial)}")
     return problem.make_task(initial_state=initial)

@@ -20,6 +20,7 @@ import numpy as np
 
 from .goal_groups import GoalGroup, resolve_goals
 from .initial_states import check_state, make_initial_state
+from .yaml_nodes import excerpt
 
 KNOWN_LENGTH_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 VELOCITY_SETS = ("nesw", "oct", "com")
@@ -109,6 +110,15 @@ class PlannerParams:
     time_limit_s: float = 20.0
     local_search_steps: int = 50
     prepush_clearance: float | None = None  # None: 5% of the smallest block side
+    # greedy pushes sampled per greedy step; the one that lowers the cost most is executed
+    # (1: the paper's policy, which executes the first one sampled)
+    greedy_candidates: int = 1
+    # wall seconds (within the time limit) spent after TERMINAL looking for a shorter plan:
+    # a second search whose greedy steps take the best of ``shorten_candidates`` pushes, then
+    # dropping the pushes the better plan reaches TERMINAL without (0: keep the plan as
+    # found, as the paper does)
+    shorten_time_s: float = 10.0
+    shorten_candidates: int = 16
     # where pushed blocks must stay: "inner" (only the pusher may enter the
     # out-of-bounds band: the paper's purpose for it) or "workspace" (blocks may enter
     # the band too); see surrogate.base.block_bounds
@@ -116,6 +126,9 @@ class PlannerParams:
 
 
 _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
+INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_candidates")
+"""The :class:`PlannerParams` fields that are integers (the other numbers are floats)."""
+MAX_GREEDY_CANDIDATES = 256
 
 
 def check_planner_value(key: str, value: Any) -> None:
@@ -126,22 +139,26 @@ def check_planner_value(key: str, value: Any) -> None:
     choices = {"velocity_set": VELOCITY_SETS, "block_region": BLOCK_REGIONS}.get(key)
     if choices is not None:
         if value not in choices:
-            raise ValueError(f"must be one of {', '.join(choices)}, got {value!r}")
+            raise ValueError(f"must be one of {', '.join(choices)}, got {excerpt(value)}")
         return
     if key == "prepush_clearance" and value is None:
         return
     number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if key == "local_search_steps":
-        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-            raise ValueError(f"must be an integer >= 1, got {value!r}")
+    if key in INTEGER_PLANNER_FIELDS:
+        top = MAX_GREEDY_CANDIDATES if key in ("greedy_candidates", "shorten_candidates") else None
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1
+                and (top is None or value <= top)):
+            bound = f" and <= {top}" if top else ""
+            raise ValueError(f"must be an integer >= 1{bound}, got {excerpt(value)}")
     elif key == "greedy_probability":
         if not (number and 0.0 <= value <= 1.0):
-            raise ValueError(f"must be a number in [0, 1], got {value!r}")
-    elif key == "prepush_clearance":
+            raise ValueError(f"must be a number in [0, 1], got {excerpt(value)}")
+    elif key in ("prepush_clearance", "shorten_time_s"):
         if not (number and value >= 0.0):
-            raise ValueError(f"must be a number >= 0 or null, got {value!r}")
+            null = " or null" if key == "prepush_clearance" else ""
+            raise ValueError(f"must be a number >= 0{null}, got {excerpt(value)}")
     elif not (number and value > 0.0):
-        raise ValueError(f"must be a number > 0, got {value!r}")
+        raise ValueError(f"must be a number > 0, got {excerpt(value)}")
 
 
 @dataclass(frozen=True)
@@ -163,7 +180,9 @@ class InitialSpec:
     ``packing_factor``), or ``packed`` (a tight mixed grid cluster, shuffled by seed).
     In ``random`` mode, ``class_regions`` (class name -> (xmin, xmax, ymin, ymax)) puts
     the blocks of each listed class in their own region ("pre-sorted"); blocks of
-    other classes go in ``region``.
+    other classes go in ``region``. ``max_attempts`` is the candidate-pose budget of one
+    seed's placement (:mod:`.initial_states`: a seed that spends it raises PlacementError);
+    whether a file is valid does not depend on it.
     """
 
     mode: str

@@ -22,10 +22,10 @@ from .data_paths import library_dir
 from .errors import ProblemError
 from .files import read_yaml
 from .goal_groups import resolve_goals
-from .initial_states import check_state, make_initial_state
-from .yaml_nodes import YamlNode, pose_array, typename
-from .problem import (KNOWN_LENGTH_UNITS, Block, GoalSpec, InitialSpec, PlannerParams, Problem, Pusher,
-                      SurrogateParams, Units, Workspace, check_planner_value)
+from .initial_states import MAX_BLOCKS, check_feasible, check_state, make_initial_state, placement_groups
+from .problem import (INTEGER_PLANNER_FIELDS, KNOWN_LENGTH_UNITS, Block, GoalSpec, InitialSpec, PlannerParams,
+                      Problem, Pusher, SurrogateParams, Units, Workspace, check_planner_value)
+from .yaml_nodes import YamlNode, excerpt, pose_array, typename
 
 
 def library_names() -> list[str]:
@@ -108,27 +108,35 @@ def parse_problem(data: Any, *, source: str = "<problem>", default_name: str = "
     blocks = _parse_blocks(root.child("blocks"), workspace)
     n = len(blocks)
     initial = _parse_initial(root.child("initial"), n, ascale, workspace, blocks)
-    goal_specs = _parse_goals(root.child("goals"), blocks, ascale, workspace)
     planner = _parse_planner(root.child("planner")) if root.has("planner") else PlannerParams()
+    goal_specs = _parse_goals(root.child("goals"), blocks, ascale, workspace,
+                              _centre_reach(workspace, blocks, initial, planner.block_region), planner.block_region)
     surrogate = _parse_surrogate(root.child("surrogate")) if root.has("surrogate") else SurrogateParams()
 
     problem = Problem(name=name, source=source, units=units, workspace=workspace, pusher=pusher,
                       blocks=blocks, initial=initial, goal_specs=goal_specs, planner=planner,
                       surrogate=surrogate, description=description)
+    # valid or not from the file, not from a seed: block count, regions, packing factors
+    # (a seed that still cannot be placed is that run's PlacementError, not bad input)
+    check_feasible(problem)
     if initial.mode == "poses":
         check_state(problem, initial.poses, key="initial.poses")
-    if initial.mode in ("random", "packed"):
-        # fail at load time, not in the middle of a campaign, when a packing cannot be placed
-        make_initial_state(problem, np.random.default_rng(0))
     # goal selectors must resolve on some state (e.g. the class exists, rest is non-empty)
     resolve_goals(problem, _probe_state(problem))
     return problem
 
 
 def _probe_state(problem: Problem) -> np.ndarray:
-    if problem.initial.mode == "poses":
-        return problem.initial.poses
-    return make_initial_state(problem, np.random.default_rng(0))
+    """A state to resolve the goal selectors on at load time: the file's poses, the packed
+    cluster of seed 0 (which fails for every seed when it does not fit), or for ``random``
+    each block at its region's centre (which blocks a selector takes does not depend on
+    where they are; nothing is placed)."""
+    if problem.initial.mode != "random":
+        return make_initial_state(problem, np.random.default_rng(0))
+    state = np.zeros((problem.num_blocks, 3))
+    for _, (xmin, xmax, ymin, ymax), members in placement_groups(problem):
+        state[members, 0], state[members, 1] = (xmin + xmax) / 2, (ymin + ymax) / 2
+    return state
 
 
 def _parse_blocks(bn: YamlNode, ws: Workspace) -> tuple[Block, ...]:
@@ -141,11 +149,17 @@ def _parse_blocks(bn: YamlNode, ws: Workspace) -> tuple[Block, ...]:
         raise bn.fail("", "give exactly one of 'classes' (counts per class) or 'list' (one entry per block)")
     out: list[Block] = []
     if bn.has("classes"):
+        first: dict[str, str] = {}  # class name -> key path of its entry
         for item in bn.child("classes").items():
             item.check_keys({"name", "color", "count"}, {"name", "count"})
             cname = item.string("name")
+            if cname in first:
+                raise item.fail("name", f"class {excerpt(cname)} is already defined at {first[cname]}")
+            first[cname] = item.path
             color = item.string("color", default_color(cname))
             count = item.integer("count", lo=1)
+            if len(out) + count > MAX_BLOCKS:
+                raise item.fail("count", f"{len(out) + count} blocks in all; a problem may have at most {MAX_BLOCKS}")
             for _ in range(count):
                 out.append(Block(len(out), cname, color, size, symmetry))
     else:
@@ -217,12 +231,67 @@ def _parse_class_regions(node: YamlNode, ws: Workspace, blocks) -> dict[str, tup
     out = {}
     for name in node.data:
         if not isinstance(name, str) or name not in classes:
-            raise node.fail(str(name), f"no blocks of class {name!r} (classes: {', '.join(sorted(classes))})")
+            raise node.fail(name if isinstance(name, str) and len(name) <= 60 else excerpt(name),
+                            f"no blocks of class {excerpt(name)} (classes: {', '.join(sorted(classes))})")
         out[name] = _parse_region(node, name, ws)
     return out
 
 
-def _parse_goals(node: YamlNode, blocks, ascale: float, ws: Workspace) -> tuple[GoalSpec, ...]:
+def _centre_reach(ws: Workspace, blocks, initial: InitialSpec, block_region: str) -> tuple[float, ...]:
+    """A box (xmin, xmax, ymin, ymax) that holds every block centre a push can make.
+
+    Pushed blocks must stay inside the block region (``block_region``: the inner region or
+    the whole workspace); a block that starts past it may move but reach no further out
+    (plus 1% of the smallest block side of slack), and a centre is at least half the
+    smallest block side inside its footprint. So the box is the region grown by the
+    largest start excursion and slack, shrunk by that half side: a bound, never tighter
+    than the truth.
+    """
+    rx0, rx1, ry0, ry1 = ws.inner_bounds if block_region == "inner" else ws.bounds
+    sides = [min(b.size) for b in blocks]
+    if initial.mode == "poses":
+        boxes = []
+        for (x, y, th), b in zip(initial.poses, blocks):
+            ca, sa = abs(math.cos(th)), abs(math.sin(th))
+            ex = 0.5 * (b.size[0] * ca + b.size[1] * sa)
+            ey = 0.5 * (b.size[0] * sa + b.size[1] * ca)
+            boxes.append((x - ex, x + ex, y - ey, y + ey))
+    else:
+        boxes = [initial.region or ws.inner_bounds, *(initial.class_regions or {}).values()]
+    grow = max(max(0.0, rx0 - b[0], b[1] - rx1, ry0 - b[2], b[3] - ry1) for b in boxes)
+    m = grow + 0.01 * min(sides) + 1e-9 - 0.5 * min(sides)
+    x0, x1, y0, y1 = rx0 - m, rx1 + m, ry0 - m, ry1 + m
+    if x0 > x1:
+        x0 = x1 = (rx0 + rx1) / 2
+    if y0 > y1:
+        y0 = y1 = (ry0 + ry1) / 2
+    return x0, x1, y0, y1
+
+
+def _check_reachable(item: YamlNode, j: int, p, weights, tol: float, reach, ws: Workspace,
+                     block_region: str) -> None:
+    """Raise unless some block centre in ``reach`` can be within ``tol`` of goal point ``p``
+    (weighted distance, angle left out: it only adds)."""
+    x0, x1, y0, y1 = reach
+    dx = max(x0 - p[0], 0.0, p[0] - x1)
+    dy = max(y0 - p[1], 0.0, p[1] - y1)
+    if math.sqrt(weights[0] * dx * dx + weights[1] * dy * dy) <= tol:
+        return
+    ix0, ix1, iy0, iy1 = ws.inner_bounds
+    in_band = not (ix0 <= p[0] <= ix1 and iy0 <= p[1] <= iy1)
+    where, hint = "is out of every block's reach", ""
+    if in_band and block_region == "inner":
+        where = "is in the out-of-bounds band, where blocks may not go"
+        hint = " (planner.block_region: workspace lets blocks into the band)"
+    raise item.fail(f"points[{j}]", f"goal ({p[0]:g}, {p[1]:g}) {where}: block centres stay within "
+                                    f"x {x0:.4g}..{x1:.4g}, y {y0:.4g}..{y1:.4g}, more than the "
+                                    f"tolerance {tol:g} away{hint}")
+
+
+def _parse_goals(node: YamlNode, blocks, ascale: float, ws: Workspace, reach, block_region: str
+                 ) -> tuple[GoalSpec, ...]:
+    """``goals``: each a selector, points and distance settings; a point that no block can come
+    within tolerance of (see :func:`_centre_reach`) is refused."""
     classes = {b.cls for b in blocks}
     out = []
     items = node.items()
@@ -242,12 +311,13 @@ def _parse_goals(node: YamlNode, blocks, ascale: float, ws: Workspace) -> tuple[
             selector = next(iter(sel.data))
             value = sel.data[selector]
             if selector == "class":
-                if value not in classes:
-                    raise sel.fail("class", f"no blocks of class {value!r} (classes: {', '.join(sorted(classes))})")
+                if not isinstance(value, str) or value not in classes:
+                    raise sel.fail("class", f"no blocks of class {excerpt(value)} "
+                                            f"(classes: {', '.join(sorted(classes))})")
             elif selector == "ids":
                 if (not isinstance(value, list) or not value
                         or any(isinstance(i, bool) or not isinstance(i, int) for i in value)):
-                    raise sel.fail("ids", f"must be a non-empty list of block ids, got {value!r}")
+                    raise sel.fail("ids", f"must be a non-empty list of block ids, got {excerpt(value)}")
                 bad = [i for i in value if not 0 <= i < len(blocks)]
                 if bad:
                     raise sel.fail("ids", f"no block with id {bad[0]} (ids are 0..{len(blocks) - 1})")
@@ -259,14 +329,15 @@ def _parse_goals(node: YamlNode, blocks, ascale: float, ws: Workspace) -> tuple[
         points = pose_array(item, "points", -1, ascale)
         if len(points) == 0:
             raise item.fail("points", "no goal points")
-        xmin, xmax, ymin, ymax = ws.bounds
-        for j, p in enumerate(points):
-            if not (xmin <= p[0] <= xmax and ymin <= p[1] <= ymax):
-                raise item.fail(f"points[{j}]", f"goal ({p[0]:g}, {p[1]:g}) is outside the workspace {list(ws.bounds)}")
         weights = item.vector("weights", 3, (1.0, 1.0, 0.0))
         if min(weights) < 0 or max(weights) == 0:
             raise item.fail("weights", f"must be >= 0 and not all zero, got {list(weights)}")
         tol = item.number("tolerance", positive=True)
+        xmin, xmax, ymin, ymax = ws.bounds
+        for j, p in enumerate(points):
+            if not (xmin <= p[0] <= xmax and ymin <= p[1] <= ymax):
+                raise item.fail(f"points[{j}]", f"goal ({p[0]:g}, {p[1]:g}) is outside the workspace {list(ws.bounds)}")
+            _check_reachable(item, j, p, weights, tol, reach, ws, block_region)
         cap = item.data.get("capacity", "unlimited" if (kind == "euclidean" and len(points) == 1) else 1)
         if kind == "euclidean":
             if item.has("capacity"):
@@ -279,7 +350,7 @@ def _parse_goals(node: YamlNode, blocks, ascale: float, ws: Workspace) -> tuple[
                 unlimited = False
                 points = np.repeat(points, cap, axis=0)
             else:
-                raise item.fail("capacity", f"must be a positive integer or 'unlimited', got {cap!r}")
+                raise item.fail("capacity", f"must be a positive integer or 'unlimited', got {excerpt(cap)}")
         out.append(GoalSpec(item.path, selector, value, kind, points, weights, tol, unlimited))
     return tuple(out)
 
@@ -297,8 +368,9 @@ def _parse_planner(node: YamlNode) -> PlannerParams:
         try:
             check_planner_value(key, value)
         except ValueError as exc:
-            raise node.fail(key, str(exc)) from None
-        values[key] = float(value) if isinstance(value, (int, float)) and key != "local_search_steps" else value
+            head, got, _ = str(exc).rpartition(", got ")  # echo the value as a short excerpt
+            raise node.fail(key, f"{head}, got {excerpt(value)}" if got else str(exc)) from None
+        values[key] = float(value) if isinstance(value, (int, float)) and key not in INTEGER_PLANNER_FIELDS else value
     return PlannerParams(**values)
 
 

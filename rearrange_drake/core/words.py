@@ -25,13 +25,12 @@ from . import font
 from .colors import color_value
 from .errors import ProblemError
 from .files import write_text_atomic
+from .initial_states import MAX_RANDOM_PACKING
 from .problem_file import parse_problem
 
 DEFAULT_PALETTE = ("blue", "yellow", "red", "green", "orange", "purple", "pink", "cyan", "brown", "grey")
 """Letter colours, cycled; the first four are Word-IcRa's (blue I, yellow c, red R, green a)."""
 
-MAX_RANDOM_PACKING = 0.45
-"""Largest packing factor of a region that random non-overlapping placement fills reliably."""
 
 # Real-world set-up of the paper (section VI-C/D), in mm.
 REAL_PUSHER = {"shape": "fence", "length": 19.05, "thickness": 6.0}
@@ -88,6 +87,9 @@ def make_word_problem(text: str, *, colors: list[str] | None = None,
     margin = 0.5 * block_mm if margin_mm is None else float(margin_mm)
     if block_mm <= 0 or gap < 0 or margin < 0:
         raise ProblemError(source, "block_mm", "block size must be > 0 and gap, margin >= 0")
+    if _r(block_mm) <= 0:
+        raise ProblemError(source, "block_mm", f"block size {block_mm:g} mm is below the file's resolution "
+                                               f"of 0.001 mm")
     palette = list(colors) if colors is not None else list(DEFAULT_PALETTE)
     if not palette:
         raise ProblemError(source, "colors", "must name at least one colour")
@@ -96,7 +98,8 @@ def make_word_problem(text: str, *, colors: list[str] | None = None,
     band = float(out_of_bounds_mm)
     inner = (-width / 2 + band, width / 2 - band, -height / 2 + band, height / 2 - band)
     if inner[0] >= inner[1] or inner[2] >= inner[3]:
-        raise ProblemError(source, "out_of_bounds_mm", f"band {band:g} mm leaves no inner region")
+        raise ProblemError(source, "out_of_bounds_mm", f"band {band:g} mm leaves no inner region in a "
+                                                       f"{width:g} x {height:g} mm workspace (--workspace WxH)")
 
     # glyph box centres: left to right, each step_y lower (or higher) than the last, centred
     n = len(text)
@@ -121,9 +124,10 @@ def make_word_problem(text: str, *, colors: list[str] | None = None,
     if (ext[0] < inner[0] + margin or ext[1] > inner[1] - margin
             or ext[2] < inner[2] + margin or ext[3] > inner[3] - margin):
         raise ProblemError(source, "text",
-                           f"the word is {ext[1] - ext[0]:.1f} x {ext[3] - ext[2]:.1f} mm; it does not fit the "
-                           f"{inner[1] - inner[0]:g} x {inner[3] - inner[2]:g} mm inner region with a "
-                           f"{margin:g} mm margin")
+                           f"the word is {ext[1] - ext[0]:.4g} x {ext[3] - ext[2]:.4g} mm; it does not fit the "
+                           f"{inner[1] - inner[0]:g} x {inner[3] - inner[2]:g} mm inner region of the "
+                           f"{width:g} x {height:g} mm workspace with a {margin:g} mm margin (give a larger "
+                           f"workspace: --workspace WxH, or a smaller --block-size)")
 
     # initial regions: a near-square grid of cells over the inner region, one per letter
     area = block_mm * block_mm
@@ -131,7 +135,8 @@ def make_word_problem(text: str, *, colors: list[str] | None = None,
     inner_area = (inner[1] - inner[0]) * (inner[3] - inner[2])
     if total * area / inner_area > MAX_RANDOM_PACKING:
         raise ProblemError(source, "text", f"{total} blocks fill {total * area / inner_area:.2f} of the inner "
-                                           f"region; at most {MAX_RANDOM_PACKING} can be placed at random")
+                                           f"region; at most {MAX_RANDOM_PACKING} can be placed at random "
+                                           f"(give a larger workspace: --workspace WxH)")
     initial: dict[str, Any] = {"random": {}}
     if presorted:
         rows = max(1, round(math.sqrt(len(letters) * (inner[3] - inner[2]) / (inner[1] - inner[0]))))
@@ -145,7 +150,7 @@ def make_word_problem(text: str, *, colors: list[str] | None = None,
             pf = len(pts) * area / (cw * ch_)
             if pf > MAX_RANDOM_PACKING:
                 raise ProblemError(source, f"text[{cname}]",
-                                   f"{len(pts)} blocks fill {pf:.2f} of their {cw:.0f} x {ch_:.0f} mm start "
+                                   f"{len(pts)} blocks fill {pf:.2f} of their {cw:.4g} x {ch_:.4g} mm start "
                                    f"region; at most {MAX_RANDOM_PACKING} can be placed at random "
                                    f"(use presorted=False or fewer letters)")
             regions[cname] = region

@@ -2,16 +2,34 @@
 
 Every error a problem-file parser raises goes through :meth:`YamlNode.fail`, so each message
 names the file, the dotted key and what is wrong (``x.yaml: goals[0].tolerance: must be > 0``).
+Offending values are echoed as a short :func:`excerpt`, never in full.
 """
 
 from __future__ import annotations
 
 import math
+import reprlib
 from typing import Any
 
 import numpy as np
 
 from .errors import ProblemError
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxdict, _SHORT.maxlist, _SHORT.maxtuple, _SHORT.maxset = 3, 4, 4, 4, 4
+_SHORT.maxstring = _SHORT.maxother = _SHORT.maxlong = 50
+
+EXCERPT_CHARS = 60
+"""Longest echo of an offending value in an error message (characters)."""
+
+
+def excerpt(value: Any, limit: int = EXCERPT_CHARS) -> str:
+    """A short ``repr`` of ``value`` for an error message: at most ``limit`` characters,
+    ending in ``...`` when cut. Bounded work whatever the size of ``value`` (a list
+    built from YAML aliases may stand for billions of items)."""
+    text = _SHORT.repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 class YamlNode:
@@ -42,7 +60,8 @@ class YamlNode:
         self.require_mapping()
         for k in self.data:
             if not isinstance(k, str) or k not in allowed:
-                raise self.fail(str(k), f"unknown key (allowed: {', '.join(sorted(allowed))})")
+                raise self.fail(k if isinstance(k, str) and len(k) <= EXCERPT_CHARS else excerpt(k),
+                                f"unknown key (allowed: {', '.join(sorted(allowed))})")
         for k in sorted(required):
             if k not in self.data:
                 raise self.fail(k, "missing required key")
@@ -66,7 +85,7 @@ class YamlNode:
             return default
         v = self.data[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.fail(key, f"must be a finite number, got {v!r}")
+            raise self.fail(key, f"must be a finite number, got {excerpt(v)}")
         v = float(v)
         if positive and v <= 0:
             raise self.fail(key, f"must be > 0, got {v:g}")
@@ -85,7 +104,7 @@ class YamlNode:
             return default
         v = self.data[key]
         if isinstance(v, bool) or not isinstance(v, int):
-            raise self.fail(key, f"must be an integer, got {v!r}")
+            raise self.fail(key, f"must be an integer, got {excerpt(v)}")
         if lo is not None and v < lo:
             raise self.fail(key, f"must be >= {lo}, got {v}")
         return v
@@ -97,9 +116,9 @@ class YamlNode:
             return default
         v = self.data[key]
         if not isinstance(v, str):
-            raise self.fail(key, f"must be a string, got {v!r}")
+            raise self.fail(key, f"must be a string, got {excerpt(v)}")
         if choices is not None and v not in choices:
-            raise self.fail(key, f"must be one of {', '.join(choices)}, got {v!r}")
+            raise self.fail(key, f"must be one of {', '.join(choices)}, got {excerpt(v)}")
         return v
 
     def vector(self, key: str, length: int, default: Any = ...) -> tuple[float, ...]:
@@ -110,7 +129,7 @@ class YamlNode:
         v = self.data[key]
         if (not isinstance(v, list) or len(v) != length
                 or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)):
-            raise self.fail(key, f"must be a list of {length} numbers, got {v!r}")
+            raise self.fail(key, f"must be a list of {length} numbers, got {excerpt(v)}")
         return tuple(float(x) for x in v)
 
 
@@ -127,7 +146,7 @@ def pose_array(node: YamlNode, key: str, rows: int, angle_scale: float) -> np.nd
         v = item.data
         if (not isinstance(v, list) or len(v) not in (2, 3)
                 or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)):
-            raise ProblemError(item.source, item.path, f"must be [x, y] or [x, y, theta], got {v!r}")
+            raise ProblemError(item.source, item.path, f"must be [x, y] or [x, y, theta], got {excerpt(v)}")
         out[i, :len(v)] = v
     out[:, 2] *= angle_scale
     return out
@@ -136,4 +155,4 @@ def pose_array(node: YamlNode, key: str, rows: int, angle_scale: float) -> np.nd
 # --------------------------------------------------------------------------- loading
 
 
-__all__ = ["YamlNode", "pose_array", "typename"]
+__all__ = ["EXCERPT_CHARS", "YamlNode", "excerpt", "pose_array", "typename"]

@@ -34,6 +34,8 @@ from pydrake.systems.sensors import CameraConfig
 from pydrake.visualization import VisualizationConfig
 
 from ..core.errors import InputError
+from ..core.files import check_yaml_text, read_yaml_text
+from ..core.yaml_nodes import excerpt
 from .closed_loop_config import ClosedLoopConfig, closed_loop_errors
 from .arm_model import DEFAULT_BASE_XYZ_M, DEFAULT_BASE_YAW_RAD, DEFAULT_HOME_POSITIONS_RAD
 
@@ -233,18 +235,18 @@ def LoadScenario(*, filename: str | os.PathLike | None = None, data: str | None 
     if filename is not None:
         path = resolve_scenario_path(filename)
         source = str(path)
-        try:
-            kwargs["data"] = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(source, "", f"cannot read file: {exc}") from None
+        kwargs["data"] = read_yaml_text(path)
     else:
         kwargs["data"] = data
+    # the resource budget and duplicate-key check of every YAML read, before Drake's loader
+    check_yaml_text(kwargs["data"], source)
     try:
         scenario = yaml_load_typed(schema=Scenario, child_name=scenario_name,
                                    defaults=copy.deepcopy(defaults) if defaults is not None else Scenario(),
                                    **kwargs)
     except Exception as exc:  # the loader raises RuntimeError/TypeError/ValueError/yaml errors
         message = " ".join(str(exc).split())
+        message = message if len(message) <= 300 else message[:297] + "..."
         key = _locate_bad_key(kwargs["data"], scenario_name)
         raise InputError(source, key if key is not None else (scenario_name or ""),
                          f"invalid scenario: {message}") from None
@@ -310,7 +312,7 @@ def _positive(scenario: Scenario, key: str, value, *, allow_none: bool = False, 
         return
     ok = isinstance(value, (int, float)) and math.isfinite(value) and (value >= 0 if nonneg else value > 0)
     if not ok:
-        raise _fail(scenario, key, f"must be {'>= 0' if nonneg else '> 0'}, got {value!r}")
+        raise _fail(scenario, key, f"must be {'>= 0' if nonneg else '> 0'}, got {excerpt(value)}")
 
 
 def validate_scenario(scenario: Scenario) -> None:
@@ -326,11 +328,11 @@ def validate_scenario(scenario: Scenario) -> None:
     _positive(scenario, "block.hunt_crossley_dissipation_s_per_m", b.hunt_crossley_dissipation_s_per_m, nonneg=True)
     _positive(scenario, "block.relaxation_time_s", b.relaxation_time_s, allow_none=True, nonneg=True)
     if b.collision_shape not in ("box", "convex"):
-        raise _fail(scenario, "block.collision_shape", f"must be box or convex, got {b.collision_shape!r}")
+        raise _fail(scenario, "block.collision_shape", f"must be box or convex, got {excerpt(b.collision_shape)}")
     _positive(scenario, "block.collision_height_trim_m", b.collision_height_trim_m, nonneg=True)
     _positive(scenario, "table.friction", scenario.table.friction, nonneg=True)
     if scenario.table.contact_shape not in ("half_space", "box"):
-        raise _fail(scenario, "table.contact_shape", f"must be half_space or box, got {scenario.table.contact_shape!r}")
+        raise _fail(scenario, "table.contact_shape", f"must be half_space or box, got {excerpt(scenario.table.contact_shape)}")
     if len(scenario.table.size_m) != 3:
         raise _fail(scenario, "table.size_m", f"needs 3 values (x, y, thickness), got {len(scenario.table.size_m)}")
     for i, v in enumerate(scenario.table.size_m):
@@ -344,7 +346,7 @@ def validate_scenario(scenario: Scenario) -> None:
         raise _fail(scenario, "arm.home_positions_rad", f"needs 7 values, got {len(a.home_positions_rad)}")
     d = a.driver
     if d.control_mode != IIWA_CONTROL_MODE:
-        raise _fail(scenario, "arm.driver.control_mode", f"must be {IIWA_CONTROL_MODE}, got {d.control_mode!r}")
+        raise _fail(scenario, "arm.driver.control_mode", f"must be {IIWA_CONTROL_MODE}, got {excerpt(d.control_mode)}")
     if d.desired_kp_gains is not None:
         if len(d.desired_kp_gains) != 7:
             raise _fail(scenario, "arm.driver.desired_kp_gains", f"needs 7 values, got {len(d.desired_kp_gains)}")
@@ -362,7 +364,7 @@ def validate_scenario(scenario: Scenario) -> None:
                     f"must be above push_height_m ({p.push_height_m}), got {p.safe_height_m}")
     _positive(scenario, "plant_config.time_step", scenario.plant_config.time_step)
     if scenario.estimator not in ESTIMATORS:
-        raise _fail(scenario, "estimator", f"must be one of {', '.join(ESTIMATORS)}, got {scenario.estimator!r}")
+        raise _fail(scenario, "estimator", f"must be one of {', '.join(ESTIMATORS)}, got {excerpt(scenario.estimator)}")
     for name, cam in scenario.cameras.items():
         if not name or any(c in name for c in "./ "):
             raise _fail(scenario, f"cameras.{name}", "camera names must be non-empty without '.', '/' or spaces")

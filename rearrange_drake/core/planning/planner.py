@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ProblemError
 from ..problem import PlannerParams, Task
 from ..surrogate.base import PushEngine
 from ..surrogate.registry import make_engine
@@ -25,8 +26,13 @@ from .actions import PushSampler
 from .forbidden import rejecter
 from .policy import EpsilonGreedyPolicy, PlanStep
 from .search import ProgressFn, epsilon_greedy, iterated_local_search
+from .shorten import prune
 
 ALGORITHMS = ("ils", "egreedy")
+MAX_SUBSTEPS_PER_PUSH = 20000
+"""The most engine substeps the longest push may take (push distance over the engine's
+``step``). One rollout cannot be interrupted, so this bounds how far a search can run
+past its time limit (about 10 ms of surrogate time per 20,000 substeps and moving block)."""
 """The planning algorithms by name (what ``Planner(algorithm=...)`` and the command line accept):
 iterated local search (the paper's Algorithm 1) and the plain epsilon-greedy policy."""
 
@@ -50,6 +56,8 @@ class PlanResult:
     iterations: int
     rollouts: int
     trace: list[tuple[float, float, int, int]] = field(default_factory=list)
+    shortening_time_s: float = 0.0  # spent after TERMINAL dropping pushes (not in planning_time_s)
+    pushes_before_shortening: int | None = None  # the plan's length at TERMINAL (None: not shortened)
 
     @property
     def num_pushes(self) -> int:
@@ -80,15 +88,53 @@ class Planner:
                                    clearance=self.params.prepush_clearance)
         if pusher_bounds is not None or block_margin:
             set_regions(self.engine, self.sampler, pusher_bounds=pusher_bounds, block_margin=block_margin)
+        check_substeps(task, self.params, self.engine)
         self.policy = EpsilonGreedyPolicy(self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
-                                          random_distance=self.params.random_distance)
+                                          random_distance=self.params.random_distance,
+                                          greedy_candidates=self.params.greedy_candidates)
         self.compile_time_s: float | None = None
+        self._shorten_policy: EpsilonGreedyPolicy | None = None
 
     def warmup(self) -> float:
         """Load or compile the engine's kernels (once); returns the seconds it took."""
         if self.compile_time_s is None:
             self.compile_time_s = self.engine.warmup()
         return self.compile_time_s
+
+    def _search(self, policy: EpsilonGreedyPolicy, x0: np.ndarray, rng: np.random.Generator, *,
+                time_limit_s, max_iterations, progress, keep_states, warm_start):
+        if self.algorithm == "ils":
+            return iterated_local_search(policy, x0, rng, rho0=self.params.rho0,
+                                         local_search_steps=self.params.local_search_steps, time_limit_s=time_limit_s,
+                                         max_iterations=max_iterations, progress=progress,
+                                         keep_states=keep_states, warm_start=warm_start)
+        return epsilon_greedy(policy, x0, rng, greedy_probability=self.params.greedy_probability,
+                              time_limit_s=time_limit_s, max_iterations=max_iterations, progress=progress,
+                              keep_states=keep_states, warm_start=warm_start)
+
+    def _shorten(self, x0: np.ndarray, steps: list[PlanStep], *, seed: int, time_limit_s: float,
+                 max_iterations: int | None, keep_states: bool) -> list[PlanStep]:
+        """A shorter TERMINAL plan than ``steps`` if one is found in ``time_limit_s``: a second
+        search from ``x0`` whose greedy steps take the best of ``shorten_candidates`` pushes
+        (three quarters of the budget; kept if it is TERMINAL and shorter), then :func:`prune`
+        on the better plan. With ``max_iterations`` both stages are capped by it as well, so
+        that a run with a generous time limit stays deterministic."""
+        deadline = time.perf_counter() + time_limit_s
+        best = steps
+        k = self.params.shorten_candidates
+        if k > 1:
+            if self._shorten_policy is None:
+                self._shorten_policy = EpsilonGreedyPolicy(
+                    self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
+                    random_distance=self.params.random_distance, greedy_candidates=k)
+            alt = self._search(self._shorten_policy, x0, np.random.default_rng([seed, 2]),
+                               time_limit_s=0.75 * time_limit_s, max_iterations=max_iterations, progress=None,
+                               keep_states=keep_states, warm_start=None)
+            if alt.solved and len(alt.steps) < len(best):
+                best = alt.steps
+        best, _ = prune(self.engine, self.engine.goals, x0, best, time_limit_s=deadline - time.perf_counter(),
+                        max_tries=max_iterations, keep_states=keep_states)
+        return best
 
     def plan(self, state: np.ndarray | None = None, *, seed: int = 0, time_limit_s: float | None = None,
              max_iterations: int | None = None, progress: ProgressFn | None = None,
@@ -115,25 +161,54 @@ class Planner:
         t0 = time.perf_counter()
         self.policy.reject = rejecter(self.task, forbidden) if forbidden else None
         try:
-            if self.algorithm == "ils":
-                out = iterated_local_search(self.policy, x0, rng, rho0=self.params.rho0,
-                                            local_search_steps=self.params.local_search_steps, time_limit_s=limit,
-                                            max_iterations=max_iterations, progress=progress,
-                                            keep_states=keep_states, warm_start=warm_start)
-            else:
-                out = epsilon_greedy(self.policy, x0, rng, greedy_probability=self.params.greedy_probability,
-                                     time_limit_s=limit, max_iterations=max_iterations, progress=progress,
-                                     keep_states=keep_states, warm_start=warm_start)
+            out = self._search(self.policy, x0, rng, time_limit_s=limit, max_iterations=max_iterations,
+                               progress=progress, keep_states=keep_states, warm_start=warm_start)
         finally:
             self.policy.reject = None
         elapsed = time.perf_counter() - t0
         goals = self.engine.goals
+        steps, final, cost, before, shorten_s = out.steps, out.final_state, out.cost, None, 0.0
+        budget = self.params.shorten_time_s if limit is None else min(self.params.shorten_time_s, limit - elapsed)
+        if out.solved and budget > 0 and steps and not forbidden:
+            t1 = time.perf_counter()
+            shorter = self._shorten(x0, steps, seed=seed, time_limit_s=budget, max_iterations=max_iterations,
+                                    keep_states=keep_states)
+            shorten_s = time.perf_counter() - t1
+            before = len(out.steps)
+            if shorter and shorter[-1].state is not None:  # (prune returns a plan it could not re-simulate as is)
+                steps, final, cost = shorter, shorter[-1].state, shorter[-1].cost
         return PlanResult(
             algorithm=self.algorithm, engine=self.engine.name, seed=seed, solved=out.solved,
-            initial_state=x0, final_state=out.final_state, cost=float(out.cost),
-            objects_at_goal=int(goals.num_at_goal(out.final_state)), num_objects=goals.num_constrained,
-            steps=out.steps, planning_time_s=elapsed, compile_time_s=compile_s, iterations=out.iterations,
-            rollouts=self.engine.rollouts - rollouts0, trace=out.trace)
+            initial_state=x0, final_state=final, cost=float(cost),
+            objects_at_goal=int(goals.num_at_goal(final)), num_objects=goals.num_constrained,
+            steps=steps, planning_time_s=elapsed, compile_time_s=compile_s, iterations=out.iterations,
+            rollouts=self.engine.rollouts - rollouts0, trace=out.trace, shortening_time_s=shorten_s,
+            pushes_before_shortening=before)
+
+
+def check_substeps(task: Task, params: PlannerParams, engine: PushEngine) -> None:
+    """Raise ProblemError if the longest push takes more than :data:`MAX_SUBSTEPS_PER_PUSH`
+    engine substeps (blocks or tolerances too small for the push distances), naming the
+    setting that made the step that fine."""
+    step = float(getattr(engine, "step", 0.0) or 0.0)
+    if step <= 0.0:
+        return
+    problem = task.problem
+    longest = max(params.greedy_distance, params.random_distance)
+    substeps = longest / step
+    if substeps <= MAX_SUBSTEPS_PER_PUSH:
+        return
+    min_side = float(problem.block_sizes.min())
+    if problem.surrogate.step is not None:
+        key, why = "surrogate.step", f"surrogate.step {step:.3g}"
+    elif step < 0.05 * min_side:
+        key, why = "goals", f"the tightest goal tolerance, {step:.3g}"
+    else:
+        key, why = "blocks", f"5% of the smallest block side ({min_side:.3g})"
+    raise ProblemError(problem.source, key,
+                       f"a push of {longest:.3g} (planner greedy/random distance) takes {substeps:.3g} surrogate "
+                       f"substeps of {why} (limit {MAX_SUBSTEPS_PER_PUSH}); use shorter pushes, larger blocks "
+                       f"or looser tolerances, or a coarser surrogate.step")
 
 
 def set_regions(engine: PushEngine, sampler: PushSampler | None = None, *,

@@ -4,6 +4,8 @@ One policy step: with probability ``greedy_probability`` sample a greedy push (s
 executed up to the cost minimum along its path, at most d_g) or else a random push (run
 its full d_r), object-centric (:class:`PushSampler`), and roll it out on the engine.
 A greedy push that does not lower the cost is a zero-length push: nothing is executed.
+With ``greedy_candidates`` K > 1 a greedy step samples K pushes, rolls them out as one
+batch and executes the one that lowers the cost most (K = 1 is the paper's policy).
 A random push that would carry a block out of the workspace is invalid and dropped.
 """
 
@@ -45,12 +47,15 @@ class EpsilonGreedyPolicy:
     """Samples and rolls out one push at a time."""
 
     def __init__(self, engine: PushEngine, sampler: PushSampler, *, greedy_distance: float,
-                 random_distance: float):
+                 random_distance: float, greedy_candidates: int = 1):
+        if int(greedy_candidates) < 1:
+            raise ValueError(f"greedy_candidates must be >= 1, got {greedy_candidates!r}")
         self.engine = engine
         self.goals = engine.goals
         self.sampler = sampler
         self.greedy_distance = greedy_distance
         self.random_distance = random_distance
+        self.greedy_candidates = int(greedy_candidates)
         self.samples = 0  # policy steps taken
         self.failed_samples = 0  # no pre-push pose found
         self.reject = None  # optional (state, Push) -> bool: pushes never to execute (e.g. aborted by a robot)
@@ -61,6 +66,8 @@ class EpsilonGreedyPolicy:
         self.samples += 1
         greedy = bool(rng.random() < greedy_probability)
         at_goal, target = self.goals.status(state)
+        if greedy and self.greedy_candidates > 1:
+            return self._best_greedy(state, cost, at_goal, target, rng)
         push = self.sampler.sample(state, at_goal, target, rng, greedy=greedy,
                                    greedy_distance=self.greedy_distance, random_distance=self.random_distance)
         if push is None:
@@ -74,3 +81,24 @@ class EpsilonGreedyPolicy:
         if greedy and not r.cost < cost - 1e-12:
             return None
         return PlanStep(push, r.distance, r.state, r.cost)
+
+    def _best_greedy(self, state, cost, at_goal, target, rng) -> PlanStep | None:
+        """The greedy push, of ``greedy_candidates`` sampled, that lowers the cost most."""
+        pushes = []
+        for _ in range(self.greedy_candidates):
+            push = self.sampler.sample(state, at_goal, target, rng, greedy=True,
+                                       greedy_distance=self.greedy_distance, random_distance=self.random_distance)
+            if push is None:
+                self.failed_samples += 1
+            elif self.reject is None or not self.reject(state, push):
+                pushes.append(push)
+        if not pushes:
+            return None
+        b = self.engine.push_batch(state, np.array([p.start[:2] for p in pushes]),
+                                   np.array([p.direction for p in pushes]),
+                                   np.array([p.max_distance for p in pushes]), np.ones(len(pushes), dtype=np.bool_))
+        ok = b.valid & (b.distance > 0.0) & (b.cost < cost - 1e-12)
+        if not ok.any():
+            return None
+        j = int(np.flatnonzero(ok)[np.argmin(b.cost[ok])])
+        return PlanStep(pushes[j], float(b.distance[j]), np.array(b.states[j]), float(b.cost[j]))

@@ -39,6 +39,7 @@ from .actions import Push
 from .forbidden import Forbidden, pose_errors
 from .planner import Planner
 from .policy import PlanStep
+from .shorten import resimulate
 
 DECISIONS = ("follow", "repair", "replan", "solved", "failed")
 
@@ -240,24 +241,8 @@ class Replanner:
 
     # ------------------------------------------------------------------ helpers
     def resimulate(self, x: np.ndarray, steps) -> list[PlanStep]:
-        """The pushes of ``steps`` rolled out again from ``x``: greedy pushes re-steered to the
-        cost minimum along their path, random ones run their executed distance; pushes that
-        became invalid (start in collision, a block carried out) or no longer lower the cost
-        (greedy) are dropped."""
-        engine = self.planner.engine
-        out: list[PlanStep] = []
-        state, cost = x, self.goals.cost(x)
-        for st in steps:
-            p = st.push
-            dist = p.max_distance if p.greedy else st.distance
-            r = engine.push(state, (p.start[0], p.start[1]), p.direction, dist, greedy=p.greedy)
-            if not r.valid or r.distance <= 0.0 or (p.greedy and not r.cost < cost - 1e-12):
-                continue
-            out.append(PlanStep(p, r.distance, r.state, r.cost))
-            state, cost = r.state, r.cost
-            if self.goals.is_terminal(state):
-                break
-        return out
+        """The pushes of ``steps`` rolled out again from ``x`` (:func:`.shorten.resimulate`)."""
+        return resimulate(self.planner.engine, self.goals, x, steps)
 
     def _is_forbidden(self, x: np.ndarray, push: Push, forbidden) -> bool:
         return any(f.matches(self.task, x, push) for f in forbidden)

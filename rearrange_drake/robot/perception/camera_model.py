@@ -26,6 +26,7 @@ import yaml
 
 from ...core.errors import InputError
 from ...core.files import read_yaml
+from ...core.yaml_nodes import excerpt
 
 
 def rpy_to_matrix(rpy_rad) -> np.ndarray:
@@ -151,19 +152,19 @@ def camera_model_from_config(config, name: str | None = None, *, rendered_by_dra
 
 def _number(source, key, value, *, positive=False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(source, key, f"must be a number, got {value!r}")
+        raise InputError(source, key, f"must be a number, got {excerpt(value)}")
     v = float(value)
     if not math.isfinite(v):
-        raise InputError(source, key, f"must be finite, got {value!r}")
+        raise InputError(source, key, f"must be finite, got {excerpt(value)}")
     if positive and v <= 0:
-        raise InputError(source, key, f"must be > 0, got {value!r}")
+        raise InputError(source, key, f"must be > 0, got {excerpt(value)}")
     return v
 
 
 def _numbers(source, key, value, n=None) -> list[float]:
     if not isinstance(value, (list, tuple)) or (n is not None and len(value) != n):
         want = f"a list of {n} numbers" if n is not None else "a list of numbers"
-        raise InputError(source, key, f"must be {want}, got {value!r}")
+        raise InputError(source, key, f"must be {want}, got {excerpt(value)}")
     return [_number(source, f"{key}[{i}]", v) for i, v in enumerate(value)]
 
 
@@ -175,7 +176,8 @@ def parse_camera_dict(data, source: str = "<camera>") -> CameraModel:
     known = {"name", "width", "height", "intrinsics", "distortion", "pose"}
     for key in data:
         if key not in known:
-            raise InputError(source, str(key), f"unknown field (expected one of {', '.join(sorted(known))})")
+            raise InputError(source, key if isinstance(key, str) and len(key) <= 60 else excerpt(key),
+                             f"unknown field (expected one of {', '.join(sorted(known))})")
     for key in ("width", "height", "intrinsics", "pose"):
         if key not in data:
             raise InputError(source, key, "missing")
@@ -183,11 +185,11 @@ def parse_camera_dict(data, source: str = "<camera>") -> CameraModel:
     for key in ("width", "height"):
         v = data[key]
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
-            raise InputError(source, key, f"must be a positive integer (pixels), got {v!r}")
+            raise InputError(source, key, f"must be a positive integer (pixels), got {excerpt(v)}")
         size[key] = v
     intr = data["intrinsics"]
     if not isinstance(intr, dict):
-        raise InputError(source, "intrinsics", f"must be a mapping with fx, fy, cx, cy, got {intr!r}")
+        raise InputError(source, "intrinsics", f"must be a mapping with fx, fy, cx, cy, got {excerpt(intr)}")
     vals = {}
     for key in ("fx", "fy", "cx", "cy"):
         if key not in intr:
@@ -204,7 +206,7 @@ def parse_camera_dict(data, source: str = "<camera>") -> CameraModel:
         dist = tuple(d)
     pose = data["pose"]
     if not isinstance(pose, dict):
-        raise InputError(source, "pose", f"must be a mapping with translation_m and rotation_rpy_deg, got {pose!r}")
+        raise InputError(source, "pose", f"must be a mapping with translation_m and rotation_rpy_deg, got {excerpt(pose)}")
     for key in pose:
         if key not in ("translation_m", "rotation_rpy_deg", "rotation_matrix"):
             raise InputError(source, f"pose.{key}", "unknown field (expected translation_m, rotation_rpy_deg "
@@ -219,7 +221,7 @@ def parse_camera_dict(data, source: str = "<camera>") -> CameraModel:
     else:
         rows = pose["rotation_matrix"]
         if not isinstance(rows, (list, tuple)) or len(rows) != 3:
-            raise InputError(source, "pose.rotation_matrix", f"must be 3 rows of 3 numbers, got {rows!r}")
+            raise InputError(source, "pose.rotation_matrix", f"must be 3 rows of 3 numbers, got {excerpt(rows)}")
         R = np.array([_numbers(source, f"pose.rotation_matrix[{i}]", r, 3) for i, r in enumerate(rows)])
         if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
             raise InputError(source, "pose.rotation_matrix", "must be a rotation (orthonormal, determinant +1)")
@@ -228,7 +230,7 @@ def parse_camera_dict(data, source: str = "<camera>") -> CameraModel:
     X[:3, 3] = p
     name = data.get("name", Path(source).stem if source and not source.startswith("<") else "camera")
     if not isinstance(name, str) or not name:
-        raise InputError(source, "name", f"must be a non-empty string, got {name!r}")
+        raise InputError(source, "name", f"must be a non-empty string, got {excerpt(name)}")
     return CameraModel(name=name, width=size["width"], height=size["height"], X_WC=X, distortion=dist, **vals)
 
 

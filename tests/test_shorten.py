@@ -1,0 +1,138 @@
+"""Shorter plans: the best-of-K greedy step, pruning a solved plan, the pusher path."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from conftest import make_problem
+from rearrange_drake.core.goals import Goals
+from rearrange_drake.core.planning.actions import Push
+from rearrange_drake.core.planning.metrics import path_lengths
+from rearrange_drake.core.planning.planner import Planner
+from rearrange_drake.core.planning.policy import PlanStep
+from rearrange_drake.core.planning.shorten import prune, resimulate
+from rearrange_drake.core.problem import check_planner_value
+
+SORT = [{"name": "red", "count": 4}, {"name": "blue", "count": 4}]
+GOALS = [{"blocks": {"class": "red"}, "type": "euclidean", "points": [[9, 0, 0]], "weights": [1, 1, 0],
+          "tolerance": 9},
+         {"blocks": {"class": "blue"}, "type": "euclidean", "points": [[-9, 0, 0]], "weights": [1, 1, 0],
+          "tolerance": 9}]
+
+
+def _task(seed=0, **planner):
+    return make_problem(SORT, GOALS, planner={"greedy_distance": 20, "random_distance": 4,
+                                                        "shorten_time_s": 0, **planner}).make_task(seed)
+
+
+def test_best_of_k_greedy_step_executes_the_lowest_cost_candidate():
+    task = _task(greedy_candidates=8)
+    planner = Planner(task)
+    planner.warmup()
+    policy = planner.policy
+    x = task.initial_state
+    cost = policy.goals.cost(x)
+    rng = np.random.default_rng(7)
+    replay = copy.deepcopy(rng)
+    step = policy.step(x, cost, 1.0, rng)  # greedy for sure
+    # the same draws, rolled out one by one
+    replay.random()
+    at_goal, target = policy.goals.status(x)
+    costs = []
+    for _ in range(8):
+        p = policy.sampler.sample(x, at_goal, target, replay, greedy=True, greedy_distance=20, random_distance=4)
+        if p is None:
+            continue
+        r = planner.engine.push(x, p.start, p.direction, p.max_distance, greedy=True)
+        if r.valid and r.distance > 0 and r.cost < cost - 1e-12:
+            costs.append(r.cost)
+    assert len(costs) >= 2  # the state offers a choice, so the test means something
+    assert step is not None
+    assert step.cost == pytest.approx(min(costs))
+
+
+def test_more_greedy_candidates_give_shorter_plans():
+    pushes = {}
+    for k in (1, 8):
+        lengths = []
+        for seed in range(4):
+            result = Planner(_task(seed, greedy_candidates=k)).plan(seed=seed, time_limit_s=20)
+            assert result.solved
+            lengths.append(result.num_pushes)
+        pushes[k] = float(np.median(lengths))
+    assert pushes[8] < pushes[1]
+
+
+def test_prune_drops_a_push_the_plan_does_not_need():
+    task = _task(0)
+    planner = Planner(task)
+    result = planner.plan(seed=0, time_limit_s=20)
+    assert result.solved
+    goals = Goals(task)
+    # a random push through empty space at the start: the plan reaches TERMINAL without it
+    idle = Push((-15.0, 15.0, 0.0), (1.0, 0.0), 4.0, False, 0)
+    x0 = task.initial_state
+    r = planner.engine.push(x0, idle.start, idle.direction, 4.0, greedy=False)
+    assert r.valid and np.allclose(r.state, x0)
+    padded = [PlanStep(idle, r.distance, r.state, r.cost)] + list(result.steps)
+    assert goals.is_terminal(resimulate(planner.engine, goals, x0, padded)[-1].state)
+    pruned, tries = prune(planner.engine, goals, x0, padded, time_limit_s=30)
+    assert tries >= len(pruned)
+    assert len(pruned) <= len(result.steps)
+    assert all(st.push != idle for st in pruned)
+    again = resimulate(planner.engine, goals, x0, pruned)
+    assert len(again) == len(pruned) and goals.is_terminal(again[-1].state)
+
+
+def test_planner_shortens_within_its_budget():
+    task = _task(1, shorten_time_s=5.0)
+    result = Planner(task).plan(seed=1, time_limit_s=20)
+    assert result.solved and result.pushes_before_shortening is not None
+    assert result.num_pushes <= result.pushes_before_shortening
+    assert result.shortening_time_s <= 5.5
+    goals = Goals(task)
+    again = resimulate(Planner(task).engine, goals, task.initial_state, result.steps)
+    assert len(again) == result.num_pushes and goals.is_terminal(again[-1].state)
+    assert np.allclose(again[-1].state, result.final_state)
+
+
+def test_shortening_with_an_iteration_cap_is_deterministic():
+    def run():
+        task = _task(3, shorten_time_s=30.0)
+        return Planner(task).plan(seed=3, max_iterations=400, time_limit_s=60)
+
+    a, b = run(), run()
+    assert a.solved and a.pushes_before_shortening is not None
+    assert [st.push for st in a.steps] == [st.push for st in b.steps]
+
+
+def test_unsolved_plans_are_not_shortened():
+    result = Planner(_task(2, shorten_time_s=5.0)).plan(seed=2, max_iterations=3, time_limit_s=20)
+    assert not result.solved and result.pushes_before_shortening is None and result.shortening_time_s == 0.0
+
+
+def test_path_lengths():
+    a = PlanStep(Push((0.0, 0.0, 0.0), (1.0, 0.0), 5.0, True, 0), 3.0, None, 0.0)
+    b = PlanStep(Push((3.0, 4.0, math.pi / 2), (0.0, 1.0), 5.0, True, 1), 2.0, None, 0.0)
+    lengths = path_lengths([a, b])
+    assert lengths.pushing == pytest.approx(5.0)
+    assert lengths.transit == pytest.approx(4.0)  # from (3, 0) to (3, 4)
+    assert lengths.total == pytest.approx(9.0)
+    assert path_lengths([]).total == 0.0
+
+
+@pytest.mark.parametrize("key, value", [("greedy_candidates", 0), ("greedy_candidates", 2.5),
+                                        ("greedy_candidates", 100000), ("greedy_candidates", True),
+                                        ("shorten_time_s", -1.0), ("shorten_time_s", float("nan"))])
+def test_bad_settings_are_refused(key, value):
+    with pytest.raises(ValueError, match="must be"):
+        check_planner_value(key, value)
+
+
+def test_good_settings_pass():
+    check_planner_value("greedy_candidates", 16)
+    check_planner_value("shorten_time_s", 0.0)
