@@ -116,7 +116,7 @@ def cases() -> list[Case]:
              lambda d: ["bench", "--problems", _write(d, "bad.yaml", problem(tol=-1)), "--algorithms", "ils",
                         "--trials", "4", "--out", str(d / "o"), "--quiet"], (2,)),
         Case("4", "40 blocks at packing 0.45, seed 7",
-             lambda d: ["plan", _write(d, "p45.yaml", problem(size="[22, 22]", side=2, count=20, tol=12,
+             lambda d: ["plan", _write(d, "p45.yaml", problem(size="[22.9, 22.9]", side=2, count=20, tol=12,
                                                                  initial="  random: {region: inner}")),
                         "--seed", "7", "--max-iterations", "50"], (0, 1)),
         Case("4", "packing 2.0 (infeasible)",
@@ -204,7 +204,7 @@ def run_case(case: Case) -> dict:
         lines = [line for line in text.splitlines() if line.strip()]
         first = lines[0] if lines else ""
         tmp_str = str(folder)
-        first = first.replace(tmp_str, "TMP")
+        first = _clean(first.replace(tmp_str, "TMP"))
         return {"item": case.item, "case": case.name, "exit": None if killed else proc.returncode,
                 "killed": killed, "wall_s": round(wall, 2), "peak_mb": peak_mb, "stderr_lines": len(lines),
                 "traceback": "Traceback" in text, "first_line": first[:160],
@@ -221,6 +221,52 @@ _WRAP = ("import resource, subprocess, sys\n"
          "sys.exit(code if code >= 0 else 128 - code)\n")
 
 
+def _clean(text: str) -> str:
+    """``text`` without this machine's interpreter and repository paths."""
+    for prefix, name in ((sys.base_prefix, "<python>"), (sys.prefix, "<python>"), (str(REPO), ".")):
+        text = text.replace(prefix, name)
+    return text
+
+
+def _children(pid: int) -> set[int]:
+    out: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out |= {int(c) for c in (task / "children").read_text().split()}
+        except OSError:
+            pass
+    return out
+
+
+def killed_bench(sig: int) -> dict:
+    """Item 3: start ``rearrange bench`` with 2 workers, kill it with ``sig`` once its workers
+    run, and count the processes it leaves behind 3 s later."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "rearrange_drake.cli", "bench", "--problems", "sorting-24", "--algorithms",
+               "ils", "--trials", "6", "--workers", "2", "--out", str(Path(tmp) / "o"), "--quiet"]
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                env=dict(os.environ, DRAKE_ALLOW_NETWORK="none"))
+        kids: set[int] = set()
+        while time.perf_counter() - t0 < 60 and len(kids) < 3:  # 2 workers and the resource tracker
+            time.sleep(0.2)
+            kids = _children(proc.pid)
+        os.kill(proc.pid, sig)
+        _, err = proc.communicate()
+        time.sleep(3.0)
+        left = [k for k in kids if Path(f"/proc/{k}").exists()]
+        for k in left:
+            os.kill(k, signal.SIGKILL)
+        text = _clean(err.decode("utf-8", "replace").replace(tmp, "TMP"))
+        lines = [line for line in text.splitlines() if line.strip()]
+        name = signal.Signals(sig).name
+        return {"item": "3", "case": f"bench killed with {name} ({len(kids)} child processes)",
+                "exit": proc.returncode, "killed": False, "wall_s": round(time.perf_counter() - t0, 2),
+                "peak_mb": None, "stderr_lines": len(lines), "traceback": "Traceback" in text,
+                "first_line": (lines[0] if lines else f"{len(left)} child processes left 3 s later")[:160],
+                "ok": not left and "Traceback" not in text, "expect": [], "note": f"{len(left)} left"}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, help="write the markdown report here")
@@ -232,6 +278,12 @@ def main() -> int:
         if args.only and args.only not in case.name:
             continue
         r = run_case(case)
+        rows.append(r)
+        print(json.dumps(r), flush=True)
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        if args.only and args.only not in "bench killed":
+            continue
+        r = killed_bench(sig)
         rows.append(r)
         print(json.dumps(r), flush=True)
     if args.json:
@@ -255,6 +307,8 @@ def report(rows: list[dict]) -> str:
         peak = "–" if r["peak_mb"] is None else f"{r['peak_mb']:.0f}"
         exit_ = "killed at cap" if r["killed"] else str(r["exit"])
         msg = r["first_line"].replace("|", "\\|")
+        if r["item"] == "3":
+            msg = f"{r['note']} 3 s later; {msg}"
         out.append(f"| {r['item']} | {r['case']} | {exit_} | {r['wall_s']:.1f} | {peak} | `{msg}` "
                    f"({r['stderr_lines']} line{'s' if r['stderr_lines'] != 1 else ''}) | "
                    f"{'yes' if r['ok'] else 'NO'} |")

@@ -32,3 +32,7 @@ planner:
   greedy_probability: 0.75
   rho0: 1.7
   time_limit_s: 600
+  # ours, not the paper's: after TERMINAL, up to 120 s of the 600 s limit go to shortening the
+  # plan (a Sorting-100 plan of about 700 pushes needs that long; 10 s, the default, gains
+  # little here: benchmarks/plan_length.md)
+  shorten_time_s: 120

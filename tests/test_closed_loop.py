@@ -261,7 +261,9 @@ def test_follow_within_the_deviation():
 
 @pytest.mark.parametrize("repair", [True, False])
 def test_a_diverged_state_is_repaired_or_replanned(repair):
-    task = fixed_problem(POSES).make_task(0)
+    # plans kept as found: a shortened plan has no slack left for the nudge below to leave it
+    # repairable (that trade is measured in benchmarks/plan_length.md)
+    task = fixed_problem(POSES, planner={"shorten_time_s": 0}).make_task(0)
     goals = Goals(task)
     r = replanner(task, repair=repair)
     d, mem = r.start(task.initial_state)
@@ -277,17 +279,16 @@ def test_a_diverged_state_is_repaired_or_replanned(repair):
     again = r.resimulate(seen, (d1.step,))
     assert again and np.allclose(again[0].state, d1.step.state)
 
-    # follow the plan until no push of the rest touches block 2, then nudge block 2 towards
-    # its goal (it stays within tolerance; a shortened plan may leave it near the edge): the
-    # rest of the plan still solves, so it is repaired
+    # follow the plan until no push of the rest touches block 2, then nudge block 2 (it
+    # stays within its goal's tolerance): the rest of the plan still solves, so it is repaired
     while mem.sent.push.block == 2 or any(st.push.block == 2 for st in mem.plan):
         d, mem = r.after_push(mem.sent.state, mem, aborted=False)
         assert d.kind == "follow"
     seen = mem.sent.state.copy()
     _, target = goals.status(seen)
-    toward = target[2, :2] - seen[2, :2]
-    norm = float(np.hypot(*toward))
-    seen[2, :2] += 3 * DEV * (toward / norm if norm > 1e-6 else np.array([1.0, 0.0]))
+    away = seen[2, :2] - target[2, :2]
+    norm = float(np.hypot(*away))
+    seen[2, :2] += 3 * DEV * (away / norm if norm > 1e-6 else np.array([1.0, 0.0]))
     assert goals.status(seen)[0][2]
     d2, mem2 = r.after_push(seen, mem, aborted=False)
     assert d2.deviation == pytest.approx(3 * DEV)

@@ -102,13 +102,7 @@ def error_record(spec: TrialSpec, exc: BaseException, wall_s: float, *, problem=
     frames = traceback.extract_tb(exc.__traceback__)
     where = f"{os.path.basename(frames[-1].filename)}:{frames[-1].lineno} in {frames[-1].name}" if frames else ""
     rec: dict[str, Any] = {
-        "version": RECORD_VERSION,
-        "key": spec.key,
-        "problem": spec.problem,
-        "problem_file": spec.problem_file,
-        "letter": spec.letter,
-        "algorithm": spec.algorithm,
-        "seed": spec.seed,
+        **_identity(spec),
         "solved": False,
         "time_to_solve_s": None,
         "error": message,
@@ -125,6 +119,12 @@ def error_record(spec: TrialSpec, exc: BaseException, wall_s: float, *, problem=
     return rec
 
 
+def _identity(spec: TrialSpec) -> dict[str, Any]:
+    """The fields that name a trial, first in every record."""
+    return {"version": RECORD_VERSION, "key": spec.key, "problem": spec.problem, "problem_file": spec.problem_file,
+            "letter": spec.letter, "algorithm": spec.algorithm, "seed": spec.seed}
+
+
 def _plan(spec: TrialSpec, problem, params: PlannerParams, time_limit_s: float, task) -> dict[str, Any]:
     settings = spec.settings
     engine = settings.get("engine", "quasistatic")
@@ -139,13 +139,7 @@ def _plan(spec: TrialSpec, problem, params: PlannerParams, time_limit_s: float, 
     wall = time.perf_counter() - t0
     path = path_lengths(result.steps)
     return {
-        "version": RECORD_VERSION,
-        "key": spec.key,
-        "problem": spec.problem,
-        "problem_file": spec.problem_file,
-        "letter": spec.letter,
-        "algorithm": spec.algorithm,
-        "seed": spec.seed,
+        **_identity(spec),
         "num_objects": result.num_objects,
         "num_blocks": problem.num_blocks,
         "packing_factor": round(problem.packing_factor, 4),

@@ -6,4 +6,4 @@ Modules import heavy dependencies (Drake, OpenCV, Ray) inside ``func``, not at
 import time, so ``rearrange plan`` stays quick to start.
 """
 
-MODULES = ("bench", "report", "estimate", "sim", "run")
+MODULES = ("bench", "report", "estimate", "sim", "run", "calibrate")

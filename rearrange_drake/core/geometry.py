@@ -227,8 +227,8 @@ def hash_overlaps(x, y, th, hx, hy, state, sizes, tolerance, limit, out, x0, y0,
     count = 0
     for m in range(c):
         j = scratch[m]
-        if _sat_depth(x, y, th, hx, hy, state[j, 0], state[j, 1], state[j, 2], 0.5 * sizes[j, 0],
-                      0.5 * sizes[j, 1]) > tolerance:
+        if _sat_overlap(x, y, th, hx, hy, state[j, 0], state[j, 1], state[j, 2], 0.5 * sizes[j, 0],
+                        0.5 * sizes[j, 1]) > tolerance:
             if count < out.shape[0]:
                 out[count] = j
             count += 1
@@ -340,32 +340,9 @@ def first_free_pose(candidates, size, placed, placed_sizes, tolerance):
             rr = r + math.sqrt(qx * qx + qy * qy)
             if dx * dx + dy * dy >= rr * rr:
                 continue
-            if _sat_depth(x, y, th, hx, hy, placed[j, 0], placed[j, 1], placed[j, 2], qx, qy) > tolerance:
+            if _sat_overlap(x, y, th, hx, hy, placed[j, 0], placed[j, 1], placed[j, 2], qx, qy) > tolerance:
                 ok = False
                 break
         if ok:
             return k
     return -1
-
-
-@njit(cache=True)
-def _sat_depth(ax, ay, ath, ahx, ahy, bx, by, bth, bhx, bhy):
-    ca, sa = math.cos(ath), math.sin(ath)
-    cb, sb = math.cos(bth), math.sin(bth)
-    dx, dy = bx - ax, by - ay
-    depth = 1e300
-    for k in range(4):
-        if k == 0:
-            nx, ny = ca, sa
-        elif k == 1:
-            nx, ny = -sa, ca
-        elif k == 2:
-            nx, ny = cb, sb
-        else:
-            nx, ny = -sb, cb
-        ra = ahx * abs(ca * nx + sa * ny) + ahy * abs(-sa * nx + ca * ny)
-        rb = bhx * abs(cb * nx + sb * ny) + bhy * abs(-sb * nx + cb * ny)
-        ov = ra + rb - abs(dx * nx + dy * ny)
-        if ov < depth:
-            depth = ov
-    return depth

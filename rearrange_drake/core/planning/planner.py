@@ -26,7 +26,7 @@ from .actions import PushSampler
 from .forbidden import rejecter
 from .policy import EpsilonGreedyPolicy, PlanStep
 from .search import ProgressFn, epsilon_greedy, iterated_local_search
-from .shorten import prune
+from .shorten import prune, resimulate
 
 ALGORITHMS = ("ils", "egreedy")
 MAX_SUBSTEPS_PER_PUSH = 20000
@@ -114,25 +114,47 @@ class Planner:
 
     def _shorten(self, x0: np.ndarray, steps: list[PlanStep], *, seed: int, time_limit_s: float,
                  max_iterations: int | None, keep_states: bool) -> list[PlanStep]:
-        """A shorter TERMINAL plan than ``steps`` if one is found in ``time_limit_s``: a second
-        search from ``x0`` whose greedy steps take the best of ``shorten_candidates`` pushes
-        (three quarters of the budget; kept if it is TERMINAL and shorter), then :func:`prune`
-        on the better plan. With ``max_iterations`` both stages are capped by it as well, so
-        that a run with a generous time limit stays deterministic."""
-        deadline = time.perf_counter() + time_limit_s
+        """A shorter TERMINAL plan than ``steps`` if one is found in ``time_limit_s``.
+
+        First, for three quarters of the budget, searches whose greedy steps take the best of
+        ``shorten_candidates`` pushes re-plan the rest of the plan from ever later cuts (from
+        the start, then from half-way, three quarters, ... of the best plan so far, each
+        search given half of the time left); a search that reaches TERMINAL in fewer pushes
+        than the part it replaces is kept. Then :func:`prune` drops what the best plan does
+        not need. With ``max_iterations`` every search and the pruning are capped by it too,
+        and each search may use all the time left, so that a run with a generous time limit
+        stays deterministic.
+        """
+        t0 = time.perf_counter()
+        deadline = t0 + time_limit_s
+        research_end = t0 + 0.75 * time_limit_s
+        goals = self.engine.goals
         best = steps
         k = self.params.shorten_candidates
-        if k > 1:
-            if self._shorten_policy is None:
-                self._shorten_policy = EpsilonGreedyPolicy(
-                    self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
-                    random_distance=self.params.random_distance, greedy_candidates=k)
-            alt = self._search(self._shorten_policy, x0, np.random.default_rng([seed, 2]),
-                               time_limit_s=0.75 * time_limit_s, max_iterations=max_iterations, progress=None,
-                               keep_states=keep_states, warm_start=None)
-            if alt.solved and len(alt.steps) < len(best):
-                best = alt.steps
-        best, _ = prune(self.engine, self.engine.goals, x0, best, time_limit_s=deadline - time.perf_counter(),
+        if k > 1 and self._shorten_policy is None:
+            self._shorten_policy = EpsilonGreedyPolicy(
+                self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
+                random_distance=self.params.random_distance, greedy_candidates=k)
+        attempt = 0
+        while k > 1 and (max_iterations is None or attempt < 4):
+            left = research_end - time.perf_counter()
+            if left < 0.01:
+                break
+            cut = int(round((1.0 - 0.5 ** attempt) * len(best))) if attempt else 0
+            if cut >= len(best) - 1:
+                break
+            prefix = resimulate(self.engine, goals, x0, best[:cut], stop_at_terminal=False) if cut else []
+            if len(prefix) != cut:  # (the engine is deterministic: a plan re-simulates to itself)
+                break
+            xc = prefix[-1].state if prefix else x0
+            alt = self._search(self._shorten_policy, xc, np.random.default_rng([seed, 2, attempt]),
+                               time_limit_s=left if max_iterations is not None else 0.5 * left,
+                               max_iterations=max_iterations, progress=None, keep_states=keep_states,
+                               warm_start=None)
+            if alt.solved and len(alt.steps) < len(best) - cut:
+                best = prefix + list(alt.steps)
+            attempt += 1
+        best, _ = prune(self.engine, goals, x0, best, time_limit_s=deadline - time.perf_counter(),
                         max_tries=max_iterations, keep_states=keep_states)
         return best
 

@@ -66,6 +66,9 @@ class ReplanSettings:
     - ``goal_margin``: plan to, and call the job done at, every goal's tolerance less this
       margin (at most half the tolerance), so that a state observed with some error as
       TERMINAL is TERMINAL in truth too.
+    - ``shorten_time_s``: at most this long (wall seconds) of each replan after the first goes
+      to shortening its plan once it reaches TERMINAL (the problem's ``planner.shorten_time_s``
+      bounds it, and bounds the first plan's), so that replans stay quick.
     """
 
     algorithm: str = "ils"
@@ -80,9 +83,10 @@ class ReplanSettings:
     pusher_bounds: tuple[float, float, float, float] | None = None
     engine: str = "quasistatic"
     goal_margin: float = 0.0
+    shorten_time_s: float = 1.0
 
     def __post_init__(self):
-        for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin", "goal_margin"):
+        for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin", "goal_margin", "shorten_time_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0 and not math.isnan(v)):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
@@ -146,6 +150,9 @@ class Replanner:
         self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine,
                                pusher_bounds=s.pusher_bounds, block_margin=s.block_margin)
         self.goals: Goals = self.planner.engine.goals
+        first = self.planner.params
+        self._params = {False: first, True: replace(first, shorten_time_s=min(first.shorten_time_s,
+                                                                               s.shorten_time_s))}
 
     def warmup(self) -> float:
         """Load the surrogate's kernels (seconds)."""
@@ -200,6 +207,7 @@ class Replanner:
         if kind is None:
             replans += 1
             budget = s.first_plan_time_s if not mem.planned_once else s.replan_time_s
+            self.planner.params = self._params[mem.planned_once]
             result = self.planner.plan(
                 x, rng=np.random.default_rng([self.seed, replans]), time_limit_s=budget,
                 max_iterations=s.max_iterations, warm_start=list(warm) if warm and warm[-1].cost < cost_x - 1e-12 else None,

@@ -9,6 +9,7 @@ A camera file (YAML, for hardware users; see ``models/cameras/under_table.yaml``
     height: 480
     intrinsics: {fx: 579.4, fy: 579.4, cx: 319.5, cy: 239.5}   # pixels
     distortion: [0, 0, 0, 0, 0] # optional, OpenCV order k1 k2 p1 p2 [k3 ...]
+    fps: 30                     # optional, frames per second (hardware image sources)
     pose:                       # X_WC, the camera frame in the world frame
       translation_m: [0.0, 0.0, -0.5]
       rotation_rpy_deg: [0, 0, 0]     # Drake RollPitchYaw (R = Rz(yaw) Ry(pitch) Rx(roll)),
@@ -25,7 +26,7 @@ import numpy as np
 import yaml
 
 from ...core.errors import InputError
-from ...core.files import read_yaml
+from ...core.files import read_yaml, write_text_atomic
 from ...core.yaml_nodes import excerpt
 
 
@@ -42,7 +43,8 @@ def rpy_to_matrix(rpy_rad) -> np.ndarray:
 @dataclass(frozen=True)
 class CameraModel:
     """A calibrated pinhole camera: intrinsics in pixels, optional OpenCV distortion, and X_WC
-    (4x4 homogeneous pose of the camera frame in the world frame, metres)."""
+    (4x4 homogeneous pose of the camera frame in the world frame, metres); ``fps`` (frames per
+    second, optional) is the rate a hardware image source reads frames at."""
 
     name: str
     width: int
@@ -53,6 +55,7 @@ class CameraModel:
     cy: float
     X_WC: np.ndarray
     distortion: tuple = field(default=())
+    fps: float | None = None
 
     @property
     def K(self) -> np.ndarray:
@@ -115,6 +118,8 @@ class CameraModel:
                "pose": {"translation_m": [float(v) for v in self.p_WC], **rot}}
         if self.distortion:
             out["distortion"] = [float(v) for v in self.distortion]
+        if self.fps is not None:
+            out["fps"] = float(self.fps)
         return out
 
 
@@ -173,7 +178,7 @@ def parse_camera_dict(data, source: str = "<camera>") -> CameraModel:
     if not isinstance(data, dict):
         raise InputError(source, "", "must be a mapping with width, height, intrinsics and pose, "
                                      f"got {type(data).__name__}")
-    known = {"name", "width", "height", "intrinsics", "distortion", "pose"}
+    known = {"name", "width", "height", "intrinsics", "distortion", "pose", "fps"}
     for key in data:
         if key not in known:
             raise InputError(source, key if isinstance(key, str) and len(key) <= 60 else excerpt(key),
@@ -204,6 +209,7 @@ def parse_camera_dict(data, source: str = "<camera>") -> CameraModel:
         if len(d) not in (4, 5, 8, 12, 14):
             raise InputError(source, "distortion", f"must have 4, 5, 8, 12 or 14 OpenCV coefficients, got {len(d)}")
         dist = tuple(d)
+    fps = None if data.get("fps") is None else _number(source, "fps", data["fps"], positive=True)
     pose = data["pose"]
     if not isinstance(pose, dict):
         raise InputError(source, "pose", f"must be a mapping with translation_m and rotation_rpy_deg, got {excerpt(pose)}")
@@ -231,7 +237,7 @@ def parse_camera_dict(data, source: str = "<camera>") -> CameraModel:
     name = data.get("name", Path(source).stem if source and not source.startswith("<") else "camera")
     if not isinstance(name, str) or not name:
         raise InputError(source, "name", f"must be a non-empty string, got {excerpt(name)}")
-    return CameraModel(name=name, width=size["width"], height=size["height"], X_WC=X, distortion=dist, **vals)
+    return CameraModel(name=name, width=size["width"], height=size["height"], X_WC=X, distortion=dist, fps=fps, **vals)
 
 
 def load_camera_file(path) -> CameraModel:
@@ -239,9 +245,12 @@ def load_camera_file(path) -> CameraModel:
     return parse_camera_dict(read_yaml(path, what="camera file"), str(path))
 
 
-def write_camera_file(model: CameraModel, path, *, header: str = "") -> None:
-    """Write ``model`` as a camera file (YAML)."""
+def camera_file_text(model: CameraModel, *, header: str = "") -> str:
+    """The camera file (YAML text) of ``model``, each line of ``header`` as a comment on top."""
     text = yaml.safe_dump(model.to_dict(), sort_keys=False, default_flow_style=None)
-    if header:
-        text = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines()) + text
-    Path(path).write_text(text)
+    return "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines()) + text
+
+
+def write_camera_file(model: CameraModel, path, *, header: str = "") -> None:
+    """Write ``model`` as a camera file (YAML), atomically."""
+    write_text_atomic(camera_file_text(model, header=header), path)

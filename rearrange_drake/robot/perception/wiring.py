@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 from ..scenario import ESTIMATORS
-from .camera_model import camera_model_from_config
+from .camera_model import CameraModel, camera_model_from_config
 from .estimator import DEFAULT_PERIOD_S, AprilTagPoseEstimator, GroundTruthPoseEstimator
 
 
@@ -17,8 +18,10 @@ def AddPoseEstimator(builder, *, scenario, block_ids: Sequence[int], block_size_
 
     ``"ground_truth"``: a ``GroundTruthPoseEstimator`` fed by ``block_poses_port`` (3n vector).
     ``"apriltag"``: an ``AprilTagPoseEstimator`` over ``cameras``, a list of
-    ``(name, CameraConfig, rgb OutputPort)``; each camera's model comes from its config (world-fixed
-    cameras only), bottom tags for cameras looking up, top tags otherwise. ``block_size_m``: the
+    ``(name, CameraConfig or CameraModel, rgb OutputPort)``; a CameraConfig's model comes from the
+    config (world-fixed cameras, rendered by Drake), a CameraModel (a real camera's file, e.g. from
+    ``rearrange_drake.robot.hardware.cameras.AddHardwareCameras``) is used as it is, renamed to
+    ``name``; bottom tags for cameras looking up, top tags otherwise. ``block_size_m``: the
     cube side or (x, y, z). The system is named ``name``.
     """
     kind = getattr(scenario, "estimator", scenario)
@@ -31,7 +34,8 @@ def AddPoseEstimator(builder, *, scenario, block_ids: Sequence[int], block_size_
     if kind == "apriltag":
         if not cameras:
             raise ValueError("estimator 'apriltag' needs at least one camera (scenario.cameras is empty)")
-        models = [camera_model_from_config(config, cam_name) for cam_name, config, _ in cameras]
+        models = [dataclasses.replace(config, name=cam_name) if isinstance(config, CameraModel)
+                  else camera_model_from_config(config, cam_name) for cam_name, config, _ in cameras]
         system = builder.AddNamedSystem(name, AprilTagPoseEstimator(models, block_ids, block_size_m,
                                                                     period_s=period_s))
         for (cam_name, _, port) in cameras:
