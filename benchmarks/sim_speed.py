@@ -21,6 +21,10 @@ Scenes (block-id order, real 25.4 mm cubes):
 - 32 blocks: the ``sorting-32`` scenario (one packed mixed cluster);
 - 100 blocks: ``sorting-100`` (paper units at 6.35 mm per unit: a 0.79 m square, random placement).
 
+``--profile [--setting JSON ...]`` prints where the time goes in the middle of a push into the
+cluster (cProfile of ``AdvanceTo``; contact-surface CPU time), for the default and each setting.
+``--sweep --setting JSON`` (repeatable) tries only the settings given, e.g.
+``--sizes 32 --arms pushing --sweep --sweep-arms pushing --setting '{"trim": 0.0}'``.
 ``--sweep`` adds, for 32 blocks with the arm holding and pushing (``--sweep-repeats`` runs
 each, default 1), other settings (``SWEEP``): time step 1 and 4 ms, the ``sap`` and ``similar``
 approximations, the table as a rigid hydroelastic box instead of a half space, blocks without
@@ -188,6 +192,60 @@ def _run_pushing(n: int, scenario, setting: dict) -> dict:
             "push_status": statuses, "steps": int(round(sim_s / scenario.plant_config.time_step))}
 
 
+def profile_push(setting: dict, window_s: float = 0.4) -> dict:
+    """Where the time goes mid-push (32 blocks): cProfile of ``AdvanceTo`` over ``window_s``
+    simulated seconds starting 0.45 s into the first push of ``PUSHES`` (the fence deep in the
+    cluster), and the CPU time of one ``ComputeContactSurfacesWithFallback`` on that context."""
+    import cProfile
+    import math
+    import pstats
+
+    from pydrake.geometry import HydroelasticContactRepresentation
+    from pydrake.systems.analysis import Simulator
+
+    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
+
+    sc = LoadScenario(filename="sorting-32")
+    sc.plant_config.time_step = float(setting.get("time_step", sc.plant_config.time_step))
+    sc.block.collision_height_trim_m = float(setting.get("trim", sc.block.collision_height_trim_m))
+    sc.block.collision_shape = setting.get("block_shape", sc.block.collision_shape)
+    sc.plant_config.discrete_contact_approximation = setting.get("approximation",
+                                                                 sc.plant_config.discrete_contact_approximation)
+    spec = ResolveStationSpec(sc)
+    mpu = spec.meters_per_unit
+    (x, y), (dx, dy), d = PUSHES[0]
+    plan = {"pushes": [{"start": [x / mpu, y / mpu, math.atan2(dy, dx)], "direction": [dx, dy], "distance": d / mpu,
+                        "greedy": False}]}
+    diagram = MakeRearrangementDiagram(sc, spec=spec, plan=plan)
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    sim.Initialize()
+    sim.AdvanceTo(0.1)
+    ctrl = diagram.GetSubsystemByName("push_controller")
+    t0, _ = ctrl.GetMyContextFromRoot(ctx).get_abstract_state(0).get_value().traj.phase_interval("push")
+    sim.AdvanceTo(t0 + 0.45)
+    plant = diagram.GetSubsystemByName("station").GetSubsystemByName("plant")
+    qo = plant.get_geometry_query_input_port().Eval(plant.GetMyContextFromRoot(ctx))
+    c = time.process_time()
+    for _ in range(20):
+        surfaces, _pairs = qo.ComputeContactSurfacesWithFallback(HydroelasticContactRepresentation.kPolygon)
+    geometry_ms = (time.process_time() - c) / 20 * 1e3
+    prof = cProfile.Profile()
+    c = time.process_time()
+    prof.enable()
+    sim.AdvanceTo(ctx.get_time() + window_s)
+    prof.disable()
+    cpu = time.process_time() - c
+    stats = pstats.Stats(prof).stats
+    python_s = sum(v[2] for k, v in stats.items() if not k[2].startswith("<built-in method pydrake"))
+    steps = window_s / sc.plant_config.time_step
+    return {"setting": setting, "contact_surfaces": len(surfaces), "polygons": sum(f.num_faces() for f in surfaces),
+            "step_cpu_ms": cpu / steps * 1e3, "geometry_cpu_ms": geometry_ms, "cpu_per_sim_s": cpu / window_s,
+            "python_share": python_s / cpu}
+
+
 def _spawn(n: int, arm: str, sim_s: float, setting: dict, core: int | None) -> dict:
     cmd = [sys.executable, __file__, "--one", json.dumps({"n": n, "arm": arm, "sim_s": sim_s, "setting": setting})]
     if core is not None and shutil.which("taskset"):
@@ -227,19 +285,27 @@ def main(argv=None) -> int:
     parser.add_argument("--sweep", action="store_true", help="also try other settings for 32 blocks")
     parser.add_argument("--sweep-repeats", type=int, default=1)
     parser.add_argument("--sweep-arms", nargs="*", default=["holding", "pushing"])
+    parser.add_argument("--setting", action="append", default=None, metavar="JSON",
+                        help='with --sweep: try only these settings, e.g. \'{"trim": 0.0}\' (repeatable)')
     parser.add_argument("--core", type=int, default=1, help="pin each run to this core (taskset); -1: no pinning")
     parser.add_argument("--json", default=None, help="write all runs and medians here")
+    parser.add_argument("--profile", action="store_true",
+                        help="profile mid-push for the default and each --setting (see profile_push), then exit")
     parser.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one:
         spec = json.loads(args.one)
         print(json.dumps(run_one(spec["n"], spec["arm"], spec["sim_s"], spec["setting"])))
         return 0
+    if args.profile:
+        for setting in [{}] + [json.loads(t) for t in (args.setting or [])]:
+            print(json.dumps(profile_push(setting)), flush=True)
+        return 0
     core = None if args.core < 0 else args.core
     configs = [(n, arm, {}, args.repeats) for n in args.sizes for arm in args.arms]
     if args.sweep:
         for arm in args.sweep_arms:
-            for setting in SWEEP:
+            for setting in ([json.loads(t) for t in args.setting] if args.setting else SWEEP):
                 configs.append((32, arm, setting, args.sweep_repeats))
     results = []
     print(f"{'blocks':>6} {'arm':>8} {'setting':>28} {'wall/sim':>9} {'cpu/sim':>8} {'drift mm':>9} runs")

@@ -152,7 +152,9 @@ def test_fence_on_block_gives_up_after_three_retries(contact):
     half side, so the push is aborted after the fourth landing and the arm goes home.
     Detected from contact results, or without them (as on hardware) from the fence's height
     tracking error."""
-    diagram, sim, plant, bodies = build([(0.0, 0.0)], contact=contact)
+    # return_home is no longer the default (issue 11); this test covers the way home after an abort
+    diagram, sim, plant, bodies = build([(0.0, 0.0)], contact=contact,
+                                        params=PushControllerParams(table_xy_bounds_m=TABLE, return_home=True))
     st = execute(diagram, sim, PushCommand(id=0, start_xy_m=(0.0, 0.0), direction=(0.0, 1.0), distance_m=0.03))
     assert (st.mode, st.fault, st.retries, st.pushes_done, st.pushes_aborted) == \
         ("aborted", "fence_on_block", 3, 0, 1)
@@ -176,7 +178,7 @@ def test_ports_and_no_direct_feedthrough():
 def test_push_motion_follows_the_line_and_returns_home():
     """The planned push: phases in order and contiguous; the fence tip on the push line
     (within 1 mm) at the push height during the push; home at the end, held after it."""
-    params = PushControllerParams()
+    params = PushControllerParams(return_home=True)  # the default is now False (issue 11): ask for home
     planner = PushMotionPlanner(MakeArmControllerPlant(), params)
     home = np.asarray(params.home_positions_rad)
     traj = planner.plan_push(1.0, home, (0.02, 0.0), (0.0, 1.0), 0.05)
@@ -221,7 +223,9 @@ def test_params_and_controller_plant_from_spec():
     assert (p.fence_width_m, p.fence_thickness_m) == (spec.fence_width_m, spec.fence_thickness_m)
     assert p.home_positions_rad == spec.home_positions_rad and p.table_xy_bounds_m == spec.table_xy_bounds_m
     assert (p.speed_m_per_s, p.transit_speed_m_per_s, p.push_height_m, p.safe_height_m) == \
-        (pusher.speed_m_per_s, pusher.transit_speed_m_per_s, pusher.push_height_m, pusher.safe_height_m)
+        (pusher.speed_m_per_s, pusher.transit_speed_m_per_s, pusher.push_height_m, spec.safe_height_m)
+    # the smoke scenario leaves the safe height to the spec: the tallest block plus 9.6 mm
+    assert pusher.safe_height_m is None and spec.safe_height_m == pytest.approx(0.0254 + 0.0096)
     assert p.return_home is False
     plant = MakeArmControllerPlant(spec)
     X = plant.GetFrameByName(am.BASE_LINK).CalcPoseInWorld(plant.CreateDefaultContext())

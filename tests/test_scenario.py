@@ -43,8 +43,10 @@ def test_defaults_come_from_the_arm_model_and_the_problem():
     assert scenario.cameras == {}
     spec = ResolveStationSpec(scenario)
     assert spec.meters_per_unit == pytest.approx(0.00635)  # paper units: 4 units = 25.4 mm
+    assert spec.safe_height_m == pytest.approx(0.035)  # the tallest block plus 9.6 mm
     override = LoadScenario(data="problem: sorting-24\nmeters_per_unit: 0.01")
     assert ResolveStationSpec(override).meters_per_unit == 0.01
+    assert ResolveStationSpec(override).safe_height_m == pytest.approx(0.0496)  # 40 mm blocks
 
 
 def test_station_spec_takes_the_problems_value_unless_the_scenario_sets_it():
@@ -99,7 +101,7 @@ simulator_config: {target_realtime_rate: 1.0}
     assert scenario.arm.driver.control_mode == "position_and_torque"  # untouched default
     assert scenario.simulator_config.target_realtime_rate == 1.0
     assert scenario.simulator_config.integration_scheme == "runge_kutta3"  # Drake's default
-    assert scenario.pusher.push_height_m == 0.004 and scenario.pusher.safe_height_m == 0.06
+    assert scenario.pusher.push_height_m == 0.004 and scenario.pusher.safe_height_m is None
     assert scenario.plant_config.time_step == 0.001
     assert scenario.plant_config.discrete_contact_approximation == "lagged"
     # a named child of the document

@@ -201,3 +201,14 @@ def test_apriltag_estimator_wired_to_the_under_table_camera(cache_dir):
 
     with pytest.raises(InputError, match="estimator"):
         MakeRearrangementStation(no_camera, block_cache_dir=cache_dir)
+
+
+def test_safe_height_below_the_blocks_clearance_is_bad_input():
+    """A safe height that does not clear the 25.4 mm blocks by 8 mm would drag the fence
+    through the blocks in every transit: refused naming the key; the shipped 35 mm passes."""
+    from rearrange_drake.core.errors import InputError
+
+    with pytest.raises(InputError) as e:
+        ResolveStationSpec(LoadScenario(data="problem: sorting-32\npusher: {safe_height_m: 0.03}\n"))
+    assert e.value.key == "pusher.safe_height_m" and "tallest block" in str(e.value)
+    assert ResolveStationSpec(LoadScenario(filename="sorting-32")).scenario.pusher.safe_height_m == 0.035

@@ -2,8 +2,10 @@
 # collision box is not trimmed (the 0.1 mm trim against drake#22213 did not matter here: no
 # rattle at 2 or 4 ms). Pushing into the packed cluster costs about 2.3 CPU s per simulated
 # second instead of 4.2-5.0 (benchmarks/time_step_check.md); final block poses after the same 4
-# arm pushes differed from the default plant by 1.2 mm mean, 5.8 mm max. Not yet compared with
-# the surrogate (benchmarks/surrogate_vs_drake.py): validate before relying on it.
+# arm pushes differed from the default plant by 1.2 mm mean, 5.8 mm max; after the first 50
+# pushes of a Sorting-32 plan by 31 mm mean, with one push's outcome changed
+# (benchmarks/sim_speed.md, issue 11), so it is not the default. Not yet compared with the
+# surrogate (benchmarks/surrogate_vs_drake.py): validate before relying on it.
 problem: sorting-32
 seed: 0
 block:
@@ -22,9 +24,9 @@ plant_config:
 pusher:
   height_m: 0.03
   push_height_m: 0.003
-  safe_height_m: 0.06
+  safe_height_m: 0.035  # 25.4 mm blocks + a 9.6 mm margin: descend and lift no higher than needed
   speed_m_per_s: 0.15
-  transit_speed_m_per_s: 0.3
+  transit_speed_m_per_s: 0.75  # mean tip speed cap; joint velocity and acceleration limits bind first
   return_home: false  # straight from one push to the next (the closed loop needs no home)
 cameras:
   under_table:

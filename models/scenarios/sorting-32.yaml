@@ -22,9 +22,9 @@ plant_config:
 pusher:
   height_m: 0.03
   push_height_m: 0.003
-  safe_height_m: 0.06
+  safe_height_m: 0.035  # 25.4 mm blocks + a 9.6 mm margin: descend and lift no higher than needed
   speed_m_per_s: 0.15
-  transit_speed_m_per_s: 0.3
+  transit_speed_m_per_s: 0.75  # mean tip speed cap; joint velocity and acceleration limits bind first
   return_home: false  # straight from one push to the next (the closed loop needs no home)
 cameras:
   under_table:

@@ -36,6 +36,12 @@ FLANGE_OFFSET_M = 0.045
 """Flange (tool mounting face) along link 7's z from the link 7 frame."""
 POSITION_LIMITS_RAD = tuple(math.radians(d) for d in (170, 120, 170, 120, 170, 120, 175))
 VELOCITY_LIMITS_RAD_PER_S = tuple(math.radians(d) for d in (85, 85, 100, 75, 130, 135, 135))
+"""1.48, 1.48, 1.75, 1.31, 2.27, 2.36, 2.36 rad/s (KUKA's iiwa 14 R820 data sheet)."""
+ACCELERATION_LIMITS_RAD_PER_S2 = (6.0, 6.0, 7.5, 5.0, 10.0, 10.0, 10.0)
+"""Joint accelerations the push planner's transits stay within (rad/s^2). KUKA publishes no
+acceleration limits; these are moderate choices: each joint reaches its rated velocity in
+about 0.25 s (0.23-0.26 s); gravity plus every joint at its limit at once needs at most 40 %
+of the effort limits in the workspace postures checked (home, reaching near and far)."""
 EFFORT_LIMITS_NM = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)
 LINK_MASSES_KG = (5.0, 5.76, 6.35, 3.5, 3.5, 3.5, 1.8, 1.2)
 LINK_COM_Z_M = (0.07, 0.13, 0.07, 0.13, 0.07, 0.12, 0.006, 0.015)

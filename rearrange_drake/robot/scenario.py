@@ -124,17 +124,21 @@ class PusherConfig:
     ``width_m`` (across the push) / ``thickness_m`` (along it) None: the problem's pusher
     length / thickness times ``meters_per_unit``. Heights are of the fence's bottom edge above
     the table top. ``return_home``: after each push the arm returns to its home posture (True)
-    or waits above the push's end and goes straight to the next pre-push pose (False).
+    or waits above the push's end and goes straight to the next pre-push pose (False, the
+    default). ``transit_speed_m_per_s``: the most the fence may average between two poses in a
+    transit (the joint velocity and acceleration limits usually bind first). ``safe_height_m``:
+    None (the default) is the tallest block's height plus 9.6 mm (0.035 m for one-inch
+    blocks); the station refuses one that does not clear the tallest block by 8 mm.
     """
 
     width_m: Optional[float] = None
     thickness_m: Optional[float] = None
     height_m: float = 0.03
     push_height_m: float = 0.003
-    safe_height_m: float = 0.06
+    safe_height_m: Optional[float] = None
     speed_m_per_s: float = 0.15
-    transit_speed_m_per_s: float = 0.3
-    return_home: bool = True
+    transit_speed_m_per_s: float = 0.75
+    return_home: bool = False
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
@@ -356,10 +360,11 @@ def validate_scenario(scenario: Scenario) -> None:
     p = scenario.pusher
     for key in ("width_m", "thickness_m"):
         _positive(scenario, f"pusher.{key}", getattr(p, key), allow_none=True)
-    for key in ("height_m", "safe_height_m", "speed_m_per_s", "transit_speed_m_per_s"):
+    for key in ("height_m", "speed_m_per_s", "transit_speed_m_per_s"):
         _positive(scenario, f"pusher.{key}", getattr(p, key))
+    _positive(scenario, "pusher.safe_height_m", p.safe_height_m, allow_none=True)
     _positive(scenario, "pusher.push_height_m", p.push_height_m, nonneg=True)
-    if p.safe_height_m <= p.push_height_m:
+    if p.safe_height_m is not None and p.safe_height_m <= p.push_height_m:
         raise _fail(scenario, "pusher.safe_height_m",
                     f"must be above push_height_m ({p.push_height_m}), got {p.safe_height_m}")
     _positive(scenario, "plant_config.time_step", scenario.plant_config.time_step)

@@ -28,6 +28,12 @@ from .scenario import Scenario
 
 FALLBACK_BLOCK_RGB = (0.6, 0.6, 0.6)
 """Colour of a block whose problem colour is not ``#rrggbb``."""
+DEFAULT_SAFE_CLEARANCE_M = 0.0096
+"""Clearance (m) of the fence's bottom edge above the tallest block at the default safe
+height (``pusher.safe_height_m: null``): 0.035 m for one-inch blocks."""
+SAFE_HEIGHT_MARGIN_M = 0.008
+"""The least clearance (m) of the fence's bottom edge above the tallest block at the
+pusher's safe height (transits may dip ``transit_dip_m``, 5 mm, below it)."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,7 @@ class StationSpec:
     arm_base_xyz_m: tuple[float, float, float]
     arm_base_yaw_rad: float
     home_positions_rad: tuple[float, ...]
+    safe_height_m: float = 0.035
 
     @property
     def source(self) -> str:
@@ -141,6 +148,12 @@ def ResolveStationSpec(scenario: Scenario, *, problem: Problem | None = None, ta
 
     tx, ty, tz = (float(v) for v in scenario.table.size_m)
     p = scenario.pusher
+    tallest = max((b.size_m[2] for b in blocks), default=0.0)
+    safe = tallest + DEFAULT_SAFE_CLEARANCE_M if p.safe_height_m is None else float(p.safe_height_m)
+    if safe < tallest + SAFE_HEIGHT_MARGIN_M:
+        raise _fail(scenario, "pusher.safe_height_m",
+                    f"must clear the tallest block ({tallest:.4f} m) by at least {SAFE_HEIGHT_MARGIN_M * 1e3:.0f} mm "
+                    f"(>= {tallest + SAFE_HEIGHT_MARGIN_M:.4f} m), got {p.safe_height_m}")
     width = float(p.width_m) if p.width_m is not None else float(problem.pusher.length) * mpu
     thickness = float(p.thickness_m) if p.thickness_m is not None else float(problem.pusher.thickness) * mpu
     a = scenario.arm
@@ -150,7 +163,7 @@ def ResolveStationSpec(scenario: Scenario, *, problem: Problem | None = None, ta
         fence_width_m=width, fence_thickness_m=thickness, fence_height_m=float(p.height_m),
         fence_friction=DEFAULT_FENCE_FRICTION, tool_length_m=DEFAULT_TOOL_LENGTH_M,
         arm_base_xyz_m=tuple(float(v) for v in a.base_xyz_m), arm_base_yaw_rad=float(a.base_yaw_rad),
-        home_positions_rad=tuple(float(v) for v in a.home_positions_rad))
+        home_positions_rad=tuple(float(v) for v in a.home_positions_rad), safe_height_m=safe)
 
 
-__all__ = ["FALLBACK_BLOCK_RGB", "ResolveStationSpec", "StationSpec"]
+__all__ = ["FALLBACK_BLOCK_RGB", "ResolveStationSpec", "SAFE_HEIGHT_MARGIN_M", "StationSpec"]

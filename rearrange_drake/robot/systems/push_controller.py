@@ -90,32 +90,46 @@ class PushStatus:
 class PushControllerParams:
     """Motion and fault-handling settings (SI: m, s, rad, N).
 
-    Speeds: ``speed_m_per_s`` (push), ``transit_speed_m_per_s`` (approach, home; a floor on
-    their duration), ``descent_speed_m_per_s`` (descend, lift), ``accel_m_per_s2`` (straight
-    lines' trapezoidal profile), ``joint_speed_fraction`` (of the joint velocity limits, in
-    transits). Heights, of the fence's bottom edge above the table (z=0): ``push_height_m``,
-    ``safe_height_m``. ``table_xy_bounds_m`` = (xmin, xmax, ymin, ymax) of the table top,
-    None: no off-table check. ``knot_spacing_m``: IK knot spacing on straight lines;
-    ``dwell_s``: stops before and after the push; ``return_home``: end each push at
-    ``home_positions_rad``. Landing on a block: detected from a tracking error above
+    Speeds: ``speed_m_per_s`` (push; the paper's 0.15 m/s), ``transit_speed_m_per_s``
+    (approach, home: the most the tip may average along the straight line between the ends, a
+    floor on their duration), ``descent_speed_m_per_s`` (descend), ``lift_speed_m_per_s``
+    (lift), ``accel_m_per_s2`` (the push's trapezoidal profile), ``vertical_accel_m_per_s2``
+    (descend's and lift's, which are also slowed where needed to keep the joints within the
+    transits' joint limits). Transits are timed in
+    joint space within ``joint_speed_fraction`` of the arm's joint velocity limits (0.9 x
+    1.31-2.36 rad/s) and ``joint_accel_fraction`` of its acceleration limits (5-10 rad/s^2,
+    :data:`~rearrange_drake.robot.arm_model.ACCELERATION_LIMITS_RAD_PER_S2`); a transit may dip
+    at most ``transit_dip_m`` below the safe height. Heights, of the fence's bottom edge
+    above the table (z=0): ``push_height_m``, ``safe_height_m`` (default 0.035 m: 25.4 mm
+    blocks plus a 9.6 mm margin). ``table_xy_bounds_m`` = (xmin, xmax, ymin, ymax) of the
+    table top, None: no off-table check. ``knot_spacing_m``: IK knot spacing on straight
+    lines; ``dwell_s``: stop at push height before the push (where a landing on a block
+    shows); ``settle_s``: stop after the push, before lifting; ``return_home``: end each push
+    at ``home_positions_rad`` (default False: the next push's approach starts where the lift
+    ended). Landing on a block: detected from a tracking error above
     ``landing_threshold_m`` or a vertical fence force above ``landing_force_n``; handled by
     at most ``max_retries`` back-offs of ``back_off_m``. ``control_period_s``: update period.
     """
 
     speed_m_per_s: float = 0.15
-    transit_speed_m_per_s: float = 0.3
-    descent_speed_m_per_s: float = 0.15
+    transit_speed_m_per_s: float = 0.75
+    descent_speed_m_per_s: float = 0.4
+    lift_speed_m_per_s: float = 0.4
+    vertical_accel_m_per_s2: float = 6.0
     push_height_m: float = 0.003
-    safe_height_m: float = 0.06
+    safe_height_m: float = 0.035
     fence_width_m: float = am.DEFAULT_FENCE_WIDTH_M
     fence_thickness_m: float = am.DEFAULT_FENCE_THICKNESS_M
     table_xy_bounds_m: tuple | None = None
     home_positions_rad: tuple = tuple(am.DEFAULT_HOME_POSITIONS_RAD)
-    return_home: bool = True
-    joint_speed_fraction: float = 0.8
+    return_home: bool = False
+    joint_speed_fraction: float = 0.9
+    joint_accel_fraction: float = 1.0
+    transit_dip_m: float = 0.005
     accel_m_per_s2: float = 1.5
     knot_spacing_m: float = 0.005
-    dwell_s: float = 0.1
+    dwell_s: float = 0.03
+    settle_s: float = 0.03
     back_off_m: float = 0.003
     max_retries: int = 3
     landing_threshold_m: float = 0.005
@@ -129,7 +143,7 @@ class PushControllerParams:
         rest the defaults; then ``overrides`` (field name -> value)."""
         p = spec.scenario.pusher
         kw = dict(speed_m_per_s=p.speed_m_per_s, transit_speed_m_per_s=p.transit_speed_m_per_s,
-                  push_height_m=p.push_height_m, safe_height_m=p.safe_height_m,
+                  push_height_m=p.push_height_m, safe_height_m=spec.safe_height_m,
                   fence_width_m=spec.fence_width_m, fence_thickness_m=spec.fence_thickness_m,
                   home_positions_rad=tuple(spec.home_positions_rad),
                   table_xy_bounds_m=tuple(spec.table_xy_bounds_m), return_home=bool(p.return_home))

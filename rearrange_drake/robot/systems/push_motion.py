@@ -10,9 +10,15 @@ height) and, optionally, home. Waypoints come from Drake's InverseKinematics
   ``knot_spacing_m``, each seeded by the previous one, so the fence tip follows the line to
   well under a millimetre; they are timed by a trapezoidal speed profile
   (:func:`TrapezoidalTimes`);
-- transits (approach, home) interpolate in joint space with smooth, zero end-velocity time
-  scaling (:func:`SmoothJointMove`), checked by forward kinematics to stay above the safe
-  height, with a via point above the path where a sample dips below it.
+- transits (approach: straight from where the arm is, after the previous push's lift, to
+  above the next pre-push pose; home) are straight joint-space moves timed by a trapezoidal
+  profile within ``joint_speed_fraction`` of the arm's joint velocity limits and
+  ``joint_accel_fraction`` of its acceleration limits
+  (:data:`~rearrange_drake.robot.arm_model.VELOCITY_LIMITS_RAD_PER_S`,
+  :data:`~rearrange_drake.robot.arm_model.ACCELERATION_LIMITS_RAD_PER_S2`;
+  :func:`JointTrapezoidMove`), no faster on average than ``transit_speed_m_per_s`` at the
+  tip, and checked by forward kinematics to stay above the safe height less
+  ``transit_dip_m``, with a via point above the path where a sample dips below it.
 
 The knots are joined by Drake's ``PiecewisePolynomial.FirstOrderHold`` (linear interpolation
 between knots, constant before the first and after the last one); the named phases are kept
@@ -54,6 +60,9 @@ class PushPlanError(Exception):
     def __init__(self, fault: str, detail: str):
         super().__init__(detail)
         self.fault, self.detail = fault, detail
+
+    def __reduce__(self):  # survive a pickle round trip (e.g. out of a worker process)
+        return type(self), (self.fault, self.detail), self.__dict__
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,19 +142,65 @@ def AssembleTrajectory(t0_s: float, q0: Sequence[float], pieces) -> PushTrajecto
     return PushTrajectory(PiecewisePolynomial.FirstOrderHold(tt, qq.T), tuple(phases), q_end)
 
 
-def SmoothJointMove(q0: Sequence[float], q1: Sequence[float], velocity_limits_rad_per_s: Sequence[float], *,
-                    joint_speed_fraction: float, min_duration_s: float = 0.0, samples: int = 12):
-    """Joint-space move q0 -> q1 with the smooth time scaling s = 3 tau^2 - 2 tau^3 (zero
-    velocity at both ends): (durations (samples,) s after the start, knots (samples, 7) rad),
-    q0 itself excluded. The duration is 1.5 times the slowest joint's travel at
-    ``joint_speed_fraction`` of its limit (the scaling's peak speed is 1.5 times the mean),
-    at least ``min_duration_s`` and 0.05 s."""
-    q0, q1 = np.asarray(q0), np.asarray(q1)
-    vlim = np.asarray(velocity_limits_rad_per_s, float)
-    T = max(1.5 * float(np.max(np.abs(q1 - q0) / (joint_speed_fraction * vlim))), min_duration_s, 0.05)
-    tau = np.linspace(0, 1, samples + 1)[1:]
-    s = 3 * tau ** 2 - 2 * tau ** 3
-    return T * tau, q0 + s[:, None] * (q1 - q0)
+def JointTrapezoidMove(q0: Sequence[float], q1: Sequence[float], velocity_limits_rad_per_s: Sequence[float],
+                       accel_limits_rad_per_s2: Sequence[float], *, min_duration_s: float = 0.0,
+                       max_knot_interval_s: float = 0.02):
+    """Straight joint-space move q0 -> q1 (rad), all joints in step: q = q0 + s(t) (q1 - q0)
+    with a trapezoidal profile of s (accelerate, cruise, decelerate, at rest at both ends)
+    whose every joint stays within ``velocity_limits_rad_per_s`` and
+    ``accel_limits_rad_per_s2`` (7, > 0). The duration is the shortest these allow, or
+    ``min_duration_s`` if longer (the cruise speed is then lowered, never the limits
+    exceeded). Returns (durations (k,) s after the start, knots (k, 7) rad), q0 itself
+    excluded, knots at most ``max_knot_interval_s`` apart: joined by linear interpolation,
+    each segment's joint speed is the profile's mean over it, and successive segments'
+    speeds differ by at most the acceleration limit times the time between their midpoints,
+    so the interpolated trajectory respects both limits too."""
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    delta = np.abs(q1 - q0)
+    if float(delta.max(initial=0.0)) < 1e-12:
+        T = max(float(min_duration_s), MIN_KNOT_INTERVAL_S * 10)
+        return np.array([T]), q1[None, :].copy()
+    moving = delta > 1e-12
+    V = float(np.min(np.asarray(velocity_limits_rad_per_s, float)[moving] / delta[moving]))  # ds/dt limit
+    A = float(np.min(np.asarray(accel_limits_rad_per_s2, float)[moving] / delta[moving]))  # d2s/dt2 limit
+    T_fast = 1.0 / V + V / A if V * V / A < 1.0 else 2.0 * math.sqrt(1.0 / A)
+    T = max(T_fast, float(min_duration_s))
+    if T > T_fast:  # slower: the cruise speed v with T = 1 / v + v / A (the smaller root)
+        V = 0.5 * (A * T - math.sqrt(max(A * A * T * T - 4.0 * A, 0.0)))
+    v_peak = min(V, math.sqrt(A))  # a triangle profile peaks at sqrt(A) (s from 0 to 1)
+    t_acc = v_peak / A
+    s_acc = 0.5 * A * t_acc ** 2
+
+    def s_at(t: float) -> float:
+        if t <= t_acc:
+            return 0.5 * A * t * t
+        if t >= T - t_acc:
+            return 1.0 - 0.5 * A * (T - t) ** 2
+        return s_acc + v_peak * (t - t_acc)
+
+    k = max(4, int(math.ceil(T / max_knot_interval_s)))
+    ts = np.linspace(0.0, T, k + 1)[1:]
+    s = np.array([s_at(t) for t in ts])
+    s[-1] = 1.0
+    return ts, q0 + s[:, None] * (q1 - q0)
+
+
+def JointRateScale(ts, qs, velocity_limits_rad_per_s, accel_limits_rad_per_s2) -> float:
+    """The factor k >= 1 by which the times ``ts`` (k,) s of knots ``qs`` (k, 7) rad, at rest
+    before the first and after the last and joined linearly, must be stretched so that every
+    segment's joint speed and every change of speed between segments (over the time between
+    their midpoints) stays within the limits (speeds scale as 1/k, accelerations as 1/k^2)."""
+    ts, qs = np.asarray(ts, float), np.asarray(qs, float)
+    h = np.diff(ts)
+    if len(h) == 0 or np.any(h <= 0):
+        return 1.0
+    v = np.diff(qs, axis=0) / h[:, None]
+    vz = np.vstack([np.zeros(qs.shape[1]), v, np.zeros(qs.shape[1])])
+    mid = np.concatenate([[ts[0]], 0.5 * (ts[:-1] + ts[1:]), [ts[-1]]])
+    a = np.diff(vz, axis=0) / np.diff(mid)[:, None]
+    rv = float(np.max(np.abs(v) / np.asarray(velocity_limits_rad_per_s)))
+    ra = float(np.max(np.abs(a) / np.asarray(accel_limits_rad_per_s2)))
+    return max(1.0, rv, math.sqrt(ra))
 
 
 def TrapezoidalTimes(length_m: float, speed_m_per_s: float, accel_m_per_s2: float):
@@ -209,6 +264,7 @@ class PushMotionPlanner:
         self._ctx = controller_plant.CreateDefaultContext()
         self._tip = controller_plant.GetFrameByName(am.PUSHER_TIP_FRAME)
         self.velocity_limits_rad_per_s = np.asarray(controller_plant.GetVelocityUpperLimits(), float)
+        self.accel_limits_rad_per_s2 = np.asarray(am.ACCELERATION_LIMITS_RAD_PER_S2, float)
         self.home_positions_rad = np.asarray(params.home_positions_rad, float)
 
     # ------------------------------------------------------------------ kinematics
@@ -230,20 +286,21 @@ class PushMotionPlanner:
 
     # ------------------------------------------------------------------ pieces
     def joint_move(self, q0, q1, min_duration_s: float = 0.0):
-        """:func:`SmoothJointMove` with this arm's velocity limits and ``joint_speed_fraction``."""
-        return SmoothJointMove(q0, q1, self.velocity_limits_rad_per_s,
-                               joint_speed_fraction=self.params.joint_speed_fraction,
-                               min_duration_s=min_duration_s)
+        """:func:`JointTrapezoidMove` within ``joint_speed_fraction`` of this arm's velocity
+        limits and ``joint_accel_fraction`` of its acceleration limits."""
+        p = self.params
+        return JointTrapezoidMove(q0, q1, p.joint_speed_fraction * self.velocity_limits_rad_per_s,
+                                  p.joint_accel_fraction * self.accel_limits_rad_per_s2,
+                                  min_duration_s=min_duration_s)
 
     def transit(self, q0, q1, speed_m_per_s: float):
-        """Joint-space transit q0 -> q1 (durations, knots), lasting at least 1.5 x the tip's
-        straight-line distance / ``speed_m_per_s``; if a sample would dip more than 1 cm below
-        the lower of the end heights and the safe height, it goes through a via point 5 cm
-        above the higher end, midway."""
+        """Joint-space transit q0 -> q1 (durations, knots), lasting at least the tip's
+        straight-line distance / ``speed_m_per_s``; if a sample would dip more than
+        ``transit_dip_m`` below the lower of the end heights and the safe height, it goes
+        through a via point 5 cm above the higher end, midway."""
         p0, p1 = self.tip_pose(q0).translation(), self.tip_pose(q1).translation()
-        dist = float(np.linalg.norm(p1 - p0))
-        dt, knots = self.joint_move(q0, q1, 1.5 * dist / speed_m_per_s)
-        floor = min(p0[2], p1[2], self.params.safe_height_m) - 0.01
+        dt, knots = self.joint_move(q0, q1, float(np.linalg.norm(p1 - p0)) / speed_m_per_s)
+        floor = min(p0[2], p1[2], self.params.safe_height_m) - self.params.transit_dip_m
         zs = [self.tip_pose(q).translation()[2] for q in knots]
         if min(zs) >= floor:
             return dt, knots
@@ -251,20 +308,24 @@ class PushMotionPlanner:
         mid[2] = max(p0[2], p1[2]) + 0.05
         yaw = _yaw(self.tip_pose(q1))
         qv = self.solve_ik(mid, yaw, q1, "transit via point")
-        dt_a, k_a = self.joint_move(q0, qv, 0.75 * dist / speed_m_per_s)
-        dt_b, k_b = self.joint_move(qv, q1, 0.75 * dist / speed_m_per_s)
+        dt_a, k_a = self.joint_move(q0, qv, float(np.linalg.norm(mid - p0)) / speed_m_per_s)
+        dt_b, k_b = self.joint_move(qv, q1, float(np.linalg.norm(p1 - mid)) / speed_m_per_s)
         return np.concatenate([dt_a, dt_a[-1] + dt_b]), np.vstack([k_a, k_b])
 
-    def line(self, q_start, p0, p1, yaw_rad: float, speed_m_per_s: float, what: str):
+    def line(self, q_start, p0, p1, yaw_rad: float, speed_m_per_s: float, what: str,
+             accel_m_per_s2: float | None = None, joint_limited: bool = False):
         """Straight tip line p0 -> p1 (m) at constant yaw: (durations, knots) with an IK knot
         every ``knot_spacing_m`` (each seeded by the previous, the first by ``q_start``),
-        timed by :func:`TrapezoidalTimes` (``accel_m_per_s2``, cruise ``speed_m_per_s``)."""
+        timed by :func:`TrapezoidalTimes` (``accel_m_per_s2``, default the params', cruise
+        ``speed_m_per_s``). ``joint_limited``: slowed down uniformly, if needed, so that the
+        knots' joint speeds and accelerations stay within the transits' joint limits (near
+        full reach a small tip motion needs a large elbow motion)."""
         L = float(np.linalg.norm(np.asarray(p1) - np.asarray(p0)))
         if L < 1e-9:  # nothing to travel (a zero-length push, a lift from the safe height):
             # one knot at the start posture, which is already at p0 = p1
             return np.array([1e-3]), np.asarray(q_start, dtype=float)[None, :].copy()
         n = max(1, int(math.ceil(L / self.params.knot_spacing_m)))
-        time_at = TrapezoidalTimes(L, speed_m_per_s, self.params.accel_m_per_s2)
+        time_at = TrapezoidalTimes(L, speed_m_per_s, accel_m_per_s2 or self.params.accel_m_per_s2)
         q, ts, qs = np.asarray(q_start), [], []
         for k in range(1, n + 1):
             s = L * k / n
@@ -272,7 +333,13 @@ class PushMotionPlanner:
             q = self.solve_ik(p, yaw_rad, q, what)
             ts.append(time_at(s))
             qs.append(q)
-        return np.asarray(ts), np.asarray(qs)
+        ts, qs = np.asarray(ts), np.asarray(qs)
+        if joint_limited:
+            p = self.params
+            ts = ts * JointRateScale(np.concatenate([[0.0], ts]), np.vstack([q_start, qs]),
+                                     p.joint_speed_fraction * self.velocity_limits_rad_per_s,
+                                     p.joint_accel_fraction * self.accel_limits_rad_per_s2)
+        return ts, qs
 
     # ------------------------------------------------------------------ plans
     def check_table(self, start_xy_m, direction, distance_m: float) -> None:
@@ -288,8 +355,8 @@ class PushMotionPlanner:
 
         The fence is symmetric, so either of its faces can push: the planner takes the one
         (pusher_tip yaw = push yaw, or push yaw + pi with the tip frame on the far face)
-        whose pre-push posture is nearer the current one in joint time, which halves the
-        worst joint 7 swing."""
+        whose pre-push posture is nearer the current one in joint time (the joint-space
+        transit's duration), which halves the worst joint 7 swing."""
         p = self.params
         d = np.asarray(direction, float)
         yaw = math.atan2(d[1], d[0])
@@ -304,7 +371,7 @@ class PushMotionPlanner:
             except PushPlanError as e:
                 err = e
                 continue
-            cost = float(np.max(np.abs(qa - q_now) / self.velocity_limits_rad_per_s))
+            cost = float(self.joint_move(q_now, qa)[0][-1])  # the transit's duration (s)
             if best is None or cost < best[0]:
                 best = (cost, tip0, y, qa)
         if best is None:
@@ -317,13 +384,15 @@ class PushMotionPlanner:
         end_up = np.array([tip1[0], tip1[1], p.safe_height_m])
         q_down = self.solve_ik(down, yaw, q_above, "pre-push pose at push height")
         dt_push, q_push = self.line(q_down, down, end, yaw, p.speed_m_per_s, "push")
-        dt_lift, q_lift = self.line(q_push[-1], end, end_up, yaw, p.descent_speed_m_per_s, "lift")
+        dt_lift, q_lift = self.line(q_push[-1], end, end_up, yaw, p.lift_speed_m_per_s, "lift",
+                                    p.vertical_accel_m_per_s2, joint_limited=True)
         pieces = [("approach",) + self.transit(q_now, q_above, p.transit_speed_m_per_s)]
-        dt_desc, q_desc = self.line(q_above, above, down, yaw, p.descent_speed_m_per_s, "descent")
+        dt_desc, q_desc = self.line(q_above, above, down, yaw, p.descent_speed_m_per_s, "descent",
+                                    p.vertical_accel_m_per_s2, joint_limited=True)
         pieces.append(("descend", dt_desc, q_desc))
         pieces.append(("dwell", np.array([p.dwell_s]), q_desc[-1:].copy()))
         pieces.append(("push", dt_push, q_push))
-        pieces.append(("settle", np.array([p.dwell_s]), q_push[-1:].copy()))  # stop before lifting
+        pieces.append(("settle", np.array([p.settle_s]), q_push[-1:].copy()))  # stop before lifting
         pieces.append(("lift", dt_lift, q_lift))
         if p.return_home:
             pieces.append(("home",) + self.transit(q_lift[-1], self.home_positions_rad, p.transit_speed_m_per_s))
@@ -338,7 +407,8 @@ class PushMotionPlanner:
         up = np.array([pos[0], pos[1], max(p.safe_height_m, pos[2])])
         pieces = []
         try:
-            dt, q = self.line(q_now, pos, up, _yaw(X), p.descent_speed_m_per_s, "lift")
+            dt, q = self.line(q_now, pos, up, _yaw(X), p.lift_speed_m_per_s, "lift", p.vertical_accel_m_per_s2,
+                              joint_limited=True)
             pieces.append(("lift", dt, q))
             q_up = q[-1]
         except PushPlanError:
@@ -364,4 +434,4 @@ class PushMotionPlanner:
 
 
 __all__ = ["AssembleTrajectory", "CheckFenceOnTable", "MIN_KNOT_INTERVAL_S", "PHASES", "PushMotionPlanner",
-           "PushPlanError", "PushTrajectory", "SmoothJointMove", "TrapezoidalTimes"]
+           "JointRateScale", "JointTrapezoidMove", "PushPlanError", "PushTrajectory", "TrapezoidalTimes"]

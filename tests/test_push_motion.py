@@ -1,0 +1,109 @@
+"""Push motion timing: transits within the arm's joint velocity and acceleration limits, and
+the default push cycle (no return home, descent from just above the blocks)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rearrange_drake.robot import arm_model as am
+from rearrange_drake.robot.systems.push_controller import MakeArmControllerPlant, PushControllerParams
+from rearrange_drake.robot.systems.push_motion import AssembleTrajectory, JointTrapezoidMove, PushMotionPlanner
+
+VLIM = np.asarray(am.VELOCITY_LIMITS_RAD_PER_S)
+ALIM = np.asarray(am.ACCELERATION_LIMITS_RAD_PER_S2)
+
+
+def _segment_rates(ts, qs):
+    """Per-joint speeds of the linear segments (rad/s) and the accelerations between them
+    (rad/s^2, speed change over the time between segment midpoints), at rest before the
+    first knot and after the last."""
+    ts, qs = np.asarray(ts), np.asarray(qs)
+    h = np.diff(ts)
+    v = np.diff(qs, axis=0) / h[:, None]
+    v = np.vstack([np.zeros(qs.shape[1]), v, np.zeros(qs.shape[1])])
+    mid = np.concatenate([[ts[0]], 0.5 * (ts[:-1] + ts[1:]), [ts[-1]]])
+    a = np.diff(v, axis=0) / np.diff(mid)[:, None]
+    return v, a
+
+
+def _knots(t0, q0, dts, knots):
+    return np.concatenate([[t0], t0 + np.asarray(dts)]), np.vstack([q0, knots])
+
+
+@pytest.mark.parametrize("dq", [[0.8, -0.3, 0.1, 0.5, -1.2, 0.2, 1.57], [0.02, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01],
+                                [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -3.0]])
+def test_joint_trapezoid_respects_velocity_and_acceleration_limits(dq):
+    q0 = np.asarray(am.DEFAULT_HOME_POSITIONS_RAD)
+    q1 = q0 + np.asarray(dq)
+    vlim, alim = 0.9 * VLIM, ALIM
+    dts, knots = JointTrapezoidMove(q0, q1, vlim, alim)
+    ts, qs = _knots(0.0, q0, dts, knots)
+    np.testing.assert_allclose(qs[-1], q1, atol=1e-12)
+    v, a = _segment_rates(ts, qs)
+    assert np.all(np.abs(v) <= vlim * (1 + 1e-9))
+    assert np.all(np.abs(a) <= alim * (1 + 1e-6))
+    # no slower than the straight-line profile must be: no joint could do it faster alone, and
+    # the path parameter reaches its speed or acceleration bound
+    T = ts[-1]
+    joint_T = [abs(d) / vv + vv / aa if abs(d) > vv * vv / aa else 2 * math.sqrt(abs(d) / aa)
+               for d, vv, aa in zip(dq, vlim, alim) if d != 0]
+    d = np.abs(np.asarray(dq))
+    V, A = np.min(vlim[d > 0] / d[d > 0]), np.min(alim[d > 0] / d[d > 0])
+    assert T >= max(joint_T) * (1 - 1e-9)
+    assert T == pytest.approx(1 / V + V / A if V * V < A else 2 / math.sqrt(A), rel=1e-9)
+    # the same through Drake's first-order hold, sampled densely: the interpolated positions
+    # never move faster than the limits
+    traj = AssembleTrajectory(0.0, q0, [("approach", dts, knots)])
+    tt = np.linspace(0.0, T, 2001)
+    qq = np.array([traj.value(t) for t in tt])
+    assert np.all(np.abs(np.diff(qq, axis=0)) / np.diff(tt)[:, None] <= vlim * (1 + 1e-6))
+
+
+def test_joint_trapezoid_min_duration_slows_without_exceeding_limits():
+    q0 = np.zeros(7)
+    q1 = np.full(7, 0.3)
+    fast, _ = JointTrapezoidMove(q0, q1, VLIM, ALIM)
+    dts, knots = JointTrapezoidMove(q0, q1, VLIM, ALIM, min_duration_s=3 * fast[-1])
+    assert dts[-1] == pytest.approx(3 * fast[-1])
+    v, a = _segment_rates(*_knots(0.0, q0, dts, knots))
+    assert np.all(np.abs(v) <= VLIM) and np.all(np.abs(a) <= ALIM * (1 + 1e-6))
+    assert np.all(np.diff(dts) <= 0.02 + 1e-12)  # knots at most 20 ms apart
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return PushMotionPlanner(MakeArmControllerPlant(), PushControllerParams())
+
+
+def test_default_cycle_goes_straight_to_the_next_push_within_the_limits(planner):
+    """Two pushes in a row with the defaults: no home phase, the second push's approach starts
+    where the first one's lift ended, the descent starts at the 35 mm safe height, and the
+    commanded joint trajectory of each approach stays within 0.9 x the velocity limits and
+    the acceleration limits."""
+    p = planner.params
+    assert p.return_home is False and p.safe_height_m == pytest.approx(0.035)
+    q = np.asarray(p.home_positions_rad)
+    first = planner.plan_push(0.0, q, (0.0, -0.05), (1.0, 0.0), 0.05)
+    second = planner.plan_push(first.end_time_s, first.end_positions_rad, (0.05, 0.05), (0.0, -1.0), 0.03)
+    for traj in (first, second):
+        assert [n for n, _, _ in traj.phases] == ["approach", "descend", "dwell", "push", "settle", "lift"]
+        t0, t1 = traj.phase_interval("approach")
+        ts = np.asarray(traj.positions.get_segment_times())
+        ts = ts[(ts >= t0 - 1e-12) & (ts <= t1 + 1e-12)]
+        qs = np.array([traj.value(t) for t in ts])
+        v, a = _segment_rates(ts, qs)
+        assert np.all(np.abs(v) <= p.joint_speed_fraction * VLIM * (1 + 1e-6))
+        assert np.all(np.abs(a) <= ALIM * (1 + 1e-6))
+        d0, _ = traj.phase_interval("descend")
+        assert planner.tip_pose(traj.value(d0)).translation()[2] == pytest.approx(0.035, abs=1e-4)
+    np.testing.assert_array_equal(second.value(second.start_time_s), first.end_positions_rad)
+    # the first push (a 90 degree turn of the fence away from home) takes under 2 s, all phases
+    assert first.end_time_s < 2.0
+
+
+def test_return_home_is_still_selectable():
+    planner = PushMotionPlanner(MakeArmControllerPlant(), PushControllerParams(return_home=True))
+    traj = planner.plan_push(0.0, np.asarray(am.DEFAULT_HOME_POSITIONS_RAD), (0.0, -0.05), (1.0, 0.0), 0.05)
+    assert traj.phases[-1][0] == "home"
+    np.testing.assert_allclose(traj.end_positions_rad, am.DEFAULT_HOME_POSITIONS_RAD, atol=1e-12)
