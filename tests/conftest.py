@@ -8,6 +8,14 @@ os.environ.setdefault("DRAKE_ALLOW_NETWORK", "none")
 from rearrange_drake.core.problem_file import parse_problem  # noqa: E402
 
 
+def default_sigint() -> None:
+    """``preexec_fn`` for a subprocess that a test interrupts with SIGINT: Ctrl-C handled as
+    in a terminal even when the test run itself ignores SIGINT (started in the background)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def make_problem(blocks, goals, *, initial=None, workspace=(40, 40), oob=2, pusher=None, planner=None,
                  surrogate=None, size=(4, 4)):
     """A small problem in paper units from plain data (for tests)."""

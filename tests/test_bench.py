@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.stats import binomtest
 
+from conftest import default_sigint
 from rearrange_drake.bench.report import curves, make_report, summarize
 from rearrange_drake.bench.results import CampaignFolder, read_trials
 from rearrange_drake.bench.spec import TrialSpec, trial_specs
@@ -79,7 +80,7 @@ def test_campaign_killed_midway_resumes_to_the_same_trials_none_twice(tmp_path):
     expected = sorted(_keys(ref))
     assert len(expected) == 24
 
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=default_sigint)
     trials = out / "trials.jsonl"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (not trials.exists() or len(_keys(out)) < 3):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import default_sigint
 from rearrange_drake.cli import main
 from rearrange_drake.core.errors import InputError
 from rearrange_drake.core.files import write_json_atomic
@@ -140,7 +141,7 @@ def test_ctrl_c_exits_130(tmp_path):
     out = tmp_path / "plan.json"
     proc = subprocess.Popen([sys.executable, "-m", "rearrange_drake.cli", "plan", "sorting-100", "--time-limit",
                              "60", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=tmp_path, env=env)
+                            cwd=tmp_path, env=env, preexec_fn=default_sigint)
     try:
         deadline = time.monotonic() + 90
         for line in proc.stderr:  # wait until planning has started
