@@ -414,6 +414,22 @@ def test_replan_settings_are_checked():
         ReplanSettings(deviation=-1.0)
     with pytest.raises(ValueError, match="max_stalled_replans"):
         ReplanSettings(max_stalled_replans=0)
+    with pytest.raises(ValueError, match="shorten_time_s"):
+        ReplanSettings(shorten_time_s=-1.0)
+
+
+def test_replans_after_the_first_shorten_for_at_most_their_own_budget():
+    task = fixed_problem(POSES, planner={"shorten_time_s": 7.0}).make_task(0)
+    r = Replanner(task, ReplanSettings(shorten_time_s=0.25))
+    assert r._params[False].shorten_time_s == 7.0  # the first plan: the problem's budget
+    assert r._params[True].shorten_time_s == 0.25  # every replan after it
+    from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    cfg = ClosedLoopConfig(replan_shorten_time_s=0.5)
+    settings = replan_settings(cfg, meters_per_unit=0.00635, problem=task.problem,
+                               table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert settings.shorten_time_s == 0.5
 
 
 # --------------------------------------------------------------------------- the Drake diagram

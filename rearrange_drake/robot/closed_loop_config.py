@@ -38,6 +38,9 @@ class ClosedLoopConfig:
     - ``goal_margin_m``: plan to, and call the job done at, every goal tolerance less this
       margin (at most half the tolerance): a margin against the estimate's error, so that a
       state seen as solved is solved.
+    - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
+      shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
+      sets the first plan's; ``benchmarks/plan_length.md``).
 
     Execution:
 
@@ -63,6 +66,7 @@ class ClosedLoopConfig:
     block_margin_m: float = 0.0
     pusher_margin_m: float = 0.04
     goal_margin_m: float = 0.0002
+    replan_shorten_time_s: float = 1.0
     settle_s: float = 0.2
     max_pushes: int = 2000
     max_sim_time_s: float = 1800.0
@@ -95,6 +99,7 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("block_margin_m")
     nonneg("pusher_margin_m")
     nonneg("goal_margin_m")
+    nonneg("replan_shorten_time_s")
     nonneg("settle_s")
     nonneg("max_sim_time_s", positive=True)
     nonneg("first_estimate_timeout_s")
