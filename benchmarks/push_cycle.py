@@ -57,7 +57,7 @@ def _ctl(args) -> dict:
     return {k: yaml.safe_load(v) for k, _, v in (item.partition("=") for item in args.ctl)}
 
 
-def _plan(path: str | None) -> dict:
+def _plan(path: str | None) -> tuple[dict, str]:
     from rearrange_drake.core.plan_io import read_plan
 
     if path is None:
@@ -67,15 +67,11 @@ def _plan(path: str | None) -> dict:
     return read_plan(path), path
 
 
-def run(args) -> dict:
-    import numpy as np
-    from pydrake.systems.analysis import Simulator
-
+def _setup(args):
+    """The plan, its path, the scenario with ``--set`` applied, and the plan's task."""
     from rearrange_drake.core.plan_io import task_from_plan
     from rearrange_drake.core.problem_file import load_problem
-    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
     from rearrange_drake.robot.scenario import LoadScenario
-    from rearrange_drake.robot.station_spec import ResolveStationSpec
 
     plan, plan_path = _plan(args.plan)
     scenario = LoadScenario(filename=args.scenario)
@@ -83,7 +79,17 @@ def run(args) -> dict:
         key, _, value = item.partition("=")
         _set(scenario, key, value)
     problem = load_problem(scenario.problem)
-    task = task_from_plan(plan, problem_file=str(problem.source), source=plan_path)
+    return plan, plan_path, scenario, task_from_plan(plan, problem_file=str(problem.source), source=plan_path)
+
+
+def run(args) -> dict:
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+
+    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
+
+    plan, plan_path, scenario, task = _setup(args)
     plan = dict(plan, pushes=plan["pushes"][:args.pushes])
     n = len(plan["pushes"])
     spec = ResolveStationSpec(scenario, task=task)
@@ -110,6 +116,7 @@ def run(args) -> dict:
     # notices it at its next period_s update, which t_end_s records)
     ends = [traj_end.get(r.command.id, r.t_end_s) for r in records]
     cycles = [b - a for a, b in zip(sent, sent[1:])]
+    motions = [e - s for s, e in zip(sent, ends)]
     poses = np.asarray(diagram.GetOutputPort("block_poses").Eval(context)).reshape(-1, 3)
     params = diagram.GetSubsystemByName("push_controller").params if _has(diagram, "push_controller") else None
     return {
@@ -121,8 +128,8 @@ def run(args) -> dict:
         "cycle_median_s": float(np.median(cycles)) if cycles else None,
         "cycle_p90_s": float(np.percentile(cycles, 90)) if cycles else None,
         "cycle_mean_s": float(np.mean(cycles)) if cycles else None,
-        "motion_median_s": float(np.median([e - s for s, e in zip(sent, ends)])),
-        "motion_p90_s": float(np.percentile([e - s for s, e in zip(sent, ends)], 90)),
+        "motion_median_s": float(np.median(motions)),
+        "motion_p90_s": float(np.percentile(motions, 90)),
         "cycles_s": cycles, "t_sent_s": sent, "t_end_s": ends, "t_end_seen_by_loop_s": [r.t_end_s for r in records],
         "outcomes": [("aborted:" + r.fault if r.fault else "done") if r.finished else "unfinished" for r in records],
         "final_poses": poses.tolist(),
@@ -133,20 +140,11 @@ def run_kinematic(args) -> dict:
     """Trajectory durations only (see the module docstring)."""
     import numpy as np
 
-    from rearrange_drake.core.plan_io import task_from_plan
-    from rearrange_drake.core.problem_file import load_problem
-    from rearrange_drake.robot.scenario import LoadScenario
     from rearrange_drake.robot.station_spec import ResolveStationSpec
     from rearrange_drake.robot.systems.push_controller import MakeArmControllerPlant, PushControllerParams
     from rearrange_drake.robot.systems.push_motion import PushMotionPlanner
 
-    plan, plan_path = _plan(args.plan)
-    scenario = LoadScenario(filename=args.scenario)
-    for item in args.set:
-        key, _, value = item.partition("=")
-        _set(scenario, key, value)
-    problem = load_problem(scenario.problem)
-    task = task_from_plan(plan, problem_file=str(problem.source), source=plan_path)
+    plan, plan_path, scenario, task = _setup(args)
     spec = ResolveStationSpec(scenario, task=task)
     params = PushControllerParams.from_spec(spec, **_ctl(args))
     planner = PushMotionPlanner(MakeArmControllerPlant(spec), params)
@@ -232,7 +230,9 @@ def main(argv=None) -> int:
                 json.dump(out, f, indent=1, default=str)
         return 0
     out = run(args)
-    print(f"{out['pushes_run']} pushes: cycle median {out['cycle_median_s']:.3f} s, p90 {out['cycle_p90_s']:.3f} s, "
+    cycle = ("cycle median -" if out["cycle_median_s"] is None else  # one push: no cycle between two
+             f"cycle median {out['cycle_median_s']:.3f} s, p90 {out['cycle_p90_s']:.3f} s")
+    print(f"{out['pushes_run']} pushes: {cycle}, "
           f"motion median {out['motion_median_s']:.3f} s, p90 {out['motion_p90_s']:.3f} s (simulated); {out['sim_s']:.1f} s simulated in {out['wall_s']:.1f} s wall, {out['cpu_s']:.1f} s CPU "
           f"({out['wall_per_sim_s']:.2f} wall s / sim s); outcomes: "
           f"{sum(o == 'done' for o in out['outcomes'])} done, {sum(o.startswith('aborted') for o in out['outcomes'])} aborted",

@@ -29,12 +29,13 @@ from .search import ProgressFn, epsilon_greedy, iterated_local_search
 from .shorten import prune, resimulate
 
 ALGORITHMS = ("ils", "egreedy")
+"""The planning algorithms by name (what ``Planner(algorithm=...)`` and the command line accept):
+iterated local search (the paper's Algorithm 1) and the plain epsilon-greedy policy."""
+
 MAX_SUBSTEPS_PER_PUSH = 20000
 """The most engine substeps the longest push may take (push distance over the engine's
 ``step``). One rollout cannot be interrupted, so this bounds how far a search can run
 past its time limit (about 10 ms of surrogate time per 20,000 substeps and moving block)."""
-"""The planning algorithms by name (what ``Planner(algorithm=...)`` and the command line accept):
-iterated local search (the paper's Algorithm 1) and the plain epsilon-greedy policy."""
 
 
 @dataclass
@@ -56,7 +57,7 @@ class PlanResult:
     iterations: int
     rollouts: int
     trace: list[tuple[float, float, int, int]] = field(default_factory=list)
-    shortening_time_s: float = 0.0  # spent after TERMINAL dropping pushes (not in planning_time_s)
+    shortening_time_s: float = 0.0  # spent after TERMINAL on a shorter plan (not in planning_time_s)
     pushes_before_shortening: int | None = None  # the plan's length at TERMINAL (None: not shortened)
 
     @property
@@ -197,7 +198,7 @@ class Planner:
                                     keep_states=keep_states)
             shorten_s = time.perf_counter() - t1
             before = len(out.steps)
-            if shorter and shorter[-1].state is not None:  # (prune returns a plan it could not re-simulate as is)
+            if shorter and shorter[-1].state is not None:  # (None: a plan prune could not re-simulate)
                 steps, final, cost = shorter, shorter[-1].state, shorter[-1].cost
         return PlanResult(
             algorithm=self.algorithm, engine=self.engine.name, seed=seed, solved=out.solved,
