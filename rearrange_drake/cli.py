@@ -93,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     from . import commands
     for name in commands.MODULES:
         importlib.import_module(f"{commands.__name__}.{name}").register(subs)
+    importlib.import_module(f"{commands.__name__}.hardware_sim").register(subs)
 
     p = subs.add_parser("word", help="write a word-arrangement problem file",
                         description="Write a problem that arranges blocks into TEXT (real-world scale; the "

@@ -344,6 +344,41 @@ def test_lcm_image_source_decodes_image_arrays(method, kwargs):
     assert (img.data[:, :, 3] == 255).all()
 
 
+def test_lcm_image_source_gives_no_image_once_the_stream_stops():
+    from drake import lcmt_image_array
+    from pydrake.lcm import DrakeLcm
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.lcm import LcmInterfaceSystem
+
+    from rearrange_drake.robot.hardware.hardware_sim import encode_image_array
+    from rearrange_drake.robot.hardware.image_sources import DRAKE_CAMERA_CHANNEL_PREFIX, AddLcmImageSource
+
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    interface = builder.AddSystem(LcmInterfaceSystem(lcm))
+    port = AddLcmImageSource(builder, _small_camera(), lcm=interface, max_age_s=0.2)
+    builder.ExportOutput(port, "rgb_image")
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    sim.Initialize()
+    out = diagram.GetOutputPort("rgb_image")
+    frame = np.dstack((_frames()[1], np.full((48, 64), 255, np.uint8)))
+    for k in range(1, 11):  # 10 frames at 20 Hz (the hardware simulator's encoding: zlib RGB)
+        lcm.Publish(DRAKE_CAMERA_CHANNEL_PREFIX + "cam", encode_image_array(frame, "cam", k * 50000))
+        sim.AdvanceTo(k * 0.05)
+    img = out.Eval(sim.get_context())
+    assert (img.width(), img.height()) == (64, 48)
+    np.testing.assert_array_equal(img.data, frame)
+    sim.AdvanceTo(0.5 + 0.15)  # the stream stopped 0.15 s ago: the last frame still stands
+    assert out.Eval(sim.get_context()).width() == 64
+    sim.AdvanceTo(0.5 + 0.35)  # 0.35 s > max_age_s: no image (the estimate goes stale)
+    assert out.Eval(sim.get_context()).width() == 0
+    lcm.Publish(DRAKE_CAMERA_CHANNEL_PREFIX + "cam", encode_image_array(frame, "cam", 900000))
+    sim.AdvanceTo(1.0)
+    assert out.Eval(sim.get_context()).width() == 64  # back when frames come again
+
+
 @pytest.mark.parametrize("compress", [False, True])
 def test_lcm_image_decoder_reads_drakes_own_image_messages(compress):
     from drake import lcmt_image_array

@@ -6,6 +6,8 @@ follows, repairs or replans (see :mod:`rearrange_drake.core.planning.replanning`
 shows simulated time, pushes, objects at goal, replans and the real-time rate. ``--out`` writes
 the run log (JSON, atomically, after every push, so an interrupted run keeps what was done).
 Exit code 0 solved, 1 not solved within the caps, 2 bad input, 130 interrupted.
+``--hardware`` runs the same loop against the arm over LCM
+(:mod:`rearrange_drake.commands.run_hardware`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.planning import ALGORITHMS
 from ..robot.scenario import ESTIMATORS
+from .progress import ProgressLine
 
 
 def register(subparsers) -> None:
@@ -52,6 +55,22 @@ def register(subparsers) -> None:
                    help="target real-time rate (0: as fast as possible; default the scenario's simulator_config)")
     p.add_argument("--out", type=output_path, metavar="RUN.json", help="write the run log as JSON (after every push)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress line; only the summary")
+    h = p.add_argument_group("hardware", "the real arm over LCM (see docs/real_robot.md)")
+    h.add_argument("--hardware", action="store_true",
+                   help="run against the arm over LCM (IIWA_COMMAND / IIWA_STATUS) and the hardware cameras "
+                        "(the scenario's hardware.cameras, else its cameras' images over LCM), in real time")
+    h.add_argument("--dry-run", action="store_true",
+                   help="with --hardware: plan and check the next push, print it and draw it in Meshcat "
+                        "(--meshcat, --record), sending no command at all")
+    h.add_argument("--lcm-url", default=None, metavar="URL",
+                   help="LCM URL of the arm (and LCM cameras), e.g. udpm://239.255.76.67:7667?ttl=0 "
+                        "(default: the scenario's lcm_buses)")
+    h.add_argument("--status-timeout-s", type=positive_seconds, default=None, metavar="S",
+                   help="refuse to start when no IIWA_STATUS arrives within S wall seconds, and stop when it is "
+                        "lost for that long (default: the scenario's hardware.status_timeout_s, 3)")
+    h.add_argument("--video", action="append", default=[], metavar="NAME=SOURCE",
+                   help="read camera NAME from OpenCV VideoCapture SOURCE (a device index, URL, video file or "
+                        "image pattern) instead of the scenario's source (repeatable)")
     p.set_defaults(func=cmd_run)
 
 
@@ -60,7 +79,8 @@ def configure(scenario, args):
     if args.seed is not None:
         scenario.seed = int(args.seed)
     scenario.estimator = args.estimator
-    if args.estimator == "apriltag" and not scenario.cameras:
+    hardware_cameras = bool(getattr(args, "hardware", False) and scenario.hardware.cameras)
+    if args.estimator == "apriltag" and not scenario.cameras and not hardware_cameras:
         raise InputError(scenario.source or "<scenario>", "cameras",
                          "the apriltag estimator needs at least one camera (or use --estimator ground_truth)")
     loop = scenario.closed_loop
@@ -72,40 +92,14 @@ def configure(scenario, args):
         loop.replan_time_s = float(args.replan_time)
     if args.max_iterations is not None:
         loop.max_iterations = int(args.max_iterations)
-    if args.realtime_rate is not None:
+    if getattr(args, "hardware", False):
+        from .run_hardware import configure_hardware
+
+        configure_hardware(scenario, args)
+    elif args.realtime_rate is not None:
         if not (math.isfinite(args.realtime_rate) and args.realtime_rate >= 0):
             raise InputError("", "--realtime-rate", f"must be >= 0, got {args.realtime_rate}")
         scenario.simulator_config.target_realtime_rate = float(args.realtime_rate)
-
-
-class ProgressLine:
-    """The live line on a terminal (redrawn at most 4 times a second), or a line per push elsewhere."""
-
-    def __init__(self, stream, *, enabled: bool):
-        self.stream = stream
-        self.enabled = enabled
-        self.tty = stream.isatty()
-        self.last = 0.0
-        self.pushes = -1
-
-    def __call__(self, st, sim_s: float, wall_s: float) -> None:
-        if not self.enabled:
-            return
-        line = (f"sim {sim_s:7.1f} s | {st.mode:<9} | pushes {st.pushes_sent} ({st.pushes_aborted} aborted) | "
-                f"at goal {st.objects_at_goal}/{st.num_objects} | replans {st.replans} | "
-                f"{sim_s / max(wall_s, 1e-9):.2f}x real time")
-        if self.tty:
-            now = time.perf_counter()
-            if now - self.last >= 0.25 or st.finished:
-                self.last = now
-                print("\r" + line, end="", file=self.stream, flush=True)
-        elif st.pushes_sent != self.pushes or st.finished:
-            self.pushes = st.pushes_sent
-            print(line, file=self.stream, flush=True)
-
-    def close(self) -> None:
-        if self.enabled and self.tty:
-            print(file=self.stream, flush=True)
 
 
 def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
@@ -197,6 +191,11 @@ def _print_summary(log: dict, spec) -> None:
 def cmd_run(args) -> int:
     from .targets import load_target
 
+    if not args.hardware:
+        for option, given in (("--dry-run", args.dry_run), ("--lcm-url", args.lcm_url is not None),
+                              ("--status-timeout-s", args.status_timeout_s is not None), ("--video", args.video)):
+            if given:
+                raise InputError("", option, "only with --hardware")
     scenario = load_target(args.target)
     configure(scenario, args)
     header = {"format": "rearrange-run", "version": 1, "command": "run", "target": args.target,
@@ -207,6 +206,13 @@ def cmd_run(args) -> int:
     spec = ResolveStationSpec(scenario)
     header["problem"] = spec.problem.name
     header["problem_file"] = str(spec.problem.source)
+    if args.hardware:
+        from .run_hardware import execute_hardware
+
+        code, log = execute_hardware(args, scenario, spec, header)
+        if not args.dry_run:
+            _print_summary(log, spec)
+        return code
     outcome, log = execute(args, scenario, spec=spec, header=header)
     _print_summary(log, spec)
     if outcome.interrupted:

@@ -37,6 +37,7 @@ from ..core.errors import InputError
 from ..core.files import check_yaml_text, read_yaml_text
 from ..core.yaml_nodes import excerpt
 from .closed_loop_config import ClosedLoopConfig, closed_loop_errors
+from .hardware.config import HardwareConfig, hardware_errors
 from .arm_model import DEFAULT_BASE_XYZ_M, DEFAULT_BASE_YAW_RAD, DEFAULT_HOME_POSITIONS_RAD
 
 ESTIMATORS = ("ground_truth", "apriltag")
@@ -175,6 +176,8 @@ class Scenario:
       its ``target_realtime_rate``.
     - ``closed_loop``: how the planner system runs the loop (``rearrange run``; see
       :class:`~rearrange_drake.robot.closed_loop_config.ClosedLoopConfig`).
+    - ``hardware``: the real cameras and safety limits of ``rearrange run --hardware`` (see
+      :class:`~rearrange_drake.robot.hardware.config.HardwareConfig`; unused in simulation).
     """
 
     problem: str = "sorting-32"
@@ -191,6 +194,7 @@ class Scenario:
     lcm_buses: dict[str, DrakeLcmParams] = dc.field(default_factory=_default_lcm_buses)
     simulator_config: SimulatorConfig = dc.field(default_factory=SimulatorConfig)
     closed_loop: ClosedLoopConfig = dc.field(default_factory=ClosedLoopConfig)
+    hardware: HardwareConfig = dc.field(default_factory=HardwareConfig)
     publish_camera_images_lcm: bool = False
     """Also publish each camera's images on LCM (``DRAKE_RGBD_CAMERA_IMAGES_<name>``, on the
     camera's ``lcm_bus`` of ``lcm_buses``) at its ``fps``, as ApplyCameraConfig does. Off by
@@ -378,6 +382,8 @@ def validate_scenario(scenario: Scenario) -> None:
               nonneg=True)
     for key, message in closed_loop_errors(scenario.closed_loop):
         raise _fail(scenario, f"closed_loop.{key}", message)
+    for key, message in hardware_errors(scenario.hardware):
+        raise _fail(scenario, f"hardware.{key}", message)
 
 
 def camera_configs(scenario: Scenario) -> dict[str, CameraConfig]:

@@ -12,8 +12,9 @@ Simulation only: ``block_poses`` (3n: x_m, y_m, yaw_rad per block in id order, g
 ``estimated_poses`` (abstract ``EstimatedPoses`` from the estimator chosen by
 ``scenario.estimator``, :func:`rearrange_drake.robot.perception.wiring.AddPoseEstimator`),
 ``contact_results``, ``query_object``, ``body_poses``, ``iiwa.state_estimated`` (14: q, v),
-and per camera ``<name>.rgb_image`` / ``<name>.depth_image_32f``. Hardware only:
-``iiwa.time_measured``.
+and per camera ``<name>.rgb_image`` / ``<name>.depth_image_32f``. Hardware only: output
+``iiwa.time_measured`` (s, the robot's clock) and input ``iiwa.command_enabled`` (1; no command
+is sent while it is <= 0.5).
 
 In simulation the plant (named ``plant``) holds the table (a rigid hydroelastic half space for
 contact, a visual slab that cameras do not render), one compliant hydroelastic block per
@@ -181,7 +182,7 @@ def _add_estimator(builder, spec, block_poses_port, cameras):
 
 
 def MakeRearrangementStation(scenario, *, meshcat=None, hardware: bool = False, spec=None, lcm=None,
-                             block_cache_dir=None):
+                             block_cache_dir=None, send_commands: bool = True):
     """Build the station Diagram for ``scenario`` (a Scenario; see the module docstring for ports).
 
     - ``meshcat``: a ``pydrake.geometry.Meshcat`` to visualize the simulation in
@@ -194,9 +195,11 @@ def MakeRearrangementStation(scenario, *, meshcat=None, hardware: bool = False, 
       ``scenario.arm.driver.lcm_bus`` of ``scenario.lcm_buses``).
     - ``block_cache_dir``: where block models are generated (default
       :func:`rearrange_drake.robot.block_models.default_cache_dir`).
+    - ``send_commands``: hardware only; False builds the station without its ``IIWA_COMMAND``
+      publisher (a dry run: nothing can move the arm).
     """
     if hardware:
-        return _make_hardware_station(scenario, lcm=lcm)
+        return _make_hardware_station(scenario, lcm=lcm, send_commands=send_commands)
     from .station_spec import ResolveStationSpec
 
     if spec is None:
@@ -257,13 +260,24 @@ def _make_sim_station(spec, *, meshcat, block_cache_dir):
     return diagram
 
 
-def _make_hardware_station(scenario, *, lcm=None):
-    """The arm's ports over LCM: IiwaCommandSender -> IIWA_COMMAND, IIWA_STATUS -> IiwaStatusReceiver."""
-    from drake import lcmt_iiwa_command, lcmt_iiwa_status
-    from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, IiwaStatusReceiver
+def _make_hardware_station(scenario, *, lcm=None, send_commands: bool = True):
+    """The arm's ports over LCM: ``iiwa.position`` / ``iiwa.feedforward_torque`` ->
+    :class:`~rearrange_drake.robot.hardware.iiwa_lcm.IiwaCommandPublisher` -> ``IIWA_COMMAND``
+    (every :data:`IIWA_LCM_PERIOD_S`, only while the input ``iiwa.command_enabled`` (1) is > 0.5
+    or unconnected), and ``IIWA_STATUS`` -> IiwaStatusReceiver -> the ``iiwa.*`` outputs.
+
+    ``send_commands=False`` (a dry run): no publisher at all, the inputs go nowhere.
+    The bus's DrakeLcm is kept by the diagram (system ``lcm_holder``); an LcmInterfaceSystem
+    (``lcm``) handles its subscriptions while simulating.
+    """
+    from drake import lcmt_iiwa_status
+    from pydrake.lcm import DrakeLcm
+    from pydrake.manipulation import IiwaStatusReceiver
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.lcm import ApplyLcmBusConfig, LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
-    from pydrake.systems.primitives import SharedPointerSystem
+    from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
+    from pydrake.systems.primitives import PassThrough, SharedPointerSystem
+
+    from .hardware.iiwa_lcm import IiwaCommandPublisher
 
     builder = DiagramBuilder()
     if lcm is None:
@@ -271,22 +285,25 @@ def _make_hardware_station(scenario, *, lcm=None):
         if bus not in scenario.lcm_buses:
             raise InputError(scenario.source or "<scenario>", "lcm_buses",
                              f"the hardware station needs the bus {bus!r} (arm.driver.lcm_bus)")
-        # ApplyLcmBusConfig adds one LcmInterfaceSystem per bus (owning its DrakeLcm).
-        interface = ApplyLcmBusConfig(lcm_buses=scenario.lcm_buses, builder=builder).Find("The hardware station", bus)
+        lcm = DrakeLcm(scenario.lcm_buses[bus])
+    builder.AddNamedSystem("lcm_holder", SharedPointerSystem(lcm))  # the diagram keeps the LCM alive
+    interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    if send_commands:
+        publisher = builder.AddNamedSystem("iiwa_command_publisher", IiwaCommandPublisher(
+            lcm, IIWA_COMMAND_CHANNEL, IIWA_LCM_PERIOD_S))
+        builder.ExportInput(publisher.GetInputPort("position"), "iiwa.position")
+        builder.ExportInput(publisher.GetInputPort("torque"), "iiwa.feedforward_torque")
+        builder.ExportInput(publisher.GetInputPort("enabled"), "iiwa.command_enabled")
     else:
-        builder.AddNamedSystem("lcm_holder", SharedPointerSystem(lcm))  # the diagram keeps the LCM alive
-        interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
-    sender = builder.AddNamedSystem("iiwa_command_sender", IiwaCommandSender(7, IiwaControlMode.kPositionAndTorque))
-    publisher = builder.AddNamedSystem("iiwa_command_publisher", LcmPublisherSystem.Make(
-        channel=IIWA_COMMAND_CHANNEL, lcm_type=lcmt_iiwa_command, lcm=interface, publish_period=IIWA_LCM_PERIOD_S,
-        use_cpp_serializer=True))
-    builder.Connect(sender.get_output_port(), publisher.get_input_port())
+        for name in ("iiwa.position", "iiwa.feedforward_torque"):
+            sink = builder.AddNamedSystem(f"{name}_unsent", PassThrough(7))
+            builder.ExportInput(sink.get_input_port(), name)
+        sink = builder.AddNamedSystem("iiwa.command_enabled_unsent", PassThrough(1))
+        builder.ExportInput(sink.get_input_port(), "iiwa.command_enabled")
     subscriber = builder.AddNamedSystem("iiwa_status_subscriber", LcmSubscriberSystem.Make(
         channel=IIWA_STATUS_CHANNEL, lcm_type=lcmt_iiwa_status, lcm=interface, use_cpp_serializer=True))
     receiver = builder.AddNamedSystem("iiwa_status_receiver", IiwaStatusReceiver(7))
     builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
-    builder.ExportInput(sender.GetInputPort("position"), "iiwa.position")
-    builder.ExportInput(sender.GetInputPort("torque"), "iiwa.feedforward_torque")
     for name in IIWA_OUTPUTS:
         builder.ExportOutput(receiver.GetOutputPort(name), f"iiwa.{name}")
     builder.ExportOutput(receiver.GetOutputPort("time_measured"), "iiwa.time_measured")

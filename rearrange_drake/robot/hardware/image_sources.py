@@ -126,19 +126,41 @@ class LcmImageSource(LeafSystem):
     ``LcmSubscriberSystem`` made with ``use_cpp_serializer=False`` gives it). ``rgb_image``:
     ImageRgba8U of the message's image whose ``header.frame_name`` is ``frame_name`` (default:
     its first 8-bit gray/colour image); an empty (0 x 0) image until a message with one arrives,
-    which the estimator skips. Raises ``InputError`` naming the camera for an image of a size other
-    than the camera model's, or one that does not decode.
+    which the estimator skips. With ``max_age_s``, also an empty image once the message's
+    ``header.utime`` has not changed for ``max_age_s`` seconds (the stream stopped: the estimate
+    then goes stale instead of re-reading the last frame; checked every ``max_age_s / 4``).
+    Raises ``InputError`` naming the camera for an image of a size other than the camera model's,
+    or one that does not decode.
     """
 
-    def __init__(self, camera: CameraModel, *, frame_name: str | None = None):
+    def __init__(self, camera: CameraModel, *, frame_name: str | None = None, max_age_s: float | None = None):
         super().__init__()
         from drake import lcmt_image_array
 
         self._camera = camera
         self._frame_name = frame_name
         self._input = self.DeclareAbstractInputPort("lcmt_image_array", AbstractValue.Make(lcmt_image_array()))
-        self.DeclareAbstractOutputPort("rgb_image", lambda: AbstractValue.Make(_empty_image()), self._calc,
-                                       {self.input_port_ticket(self._input.get_index())})
+        tickets = {self.input_port_ticket(self._input.get_index())}
+        self._max_age_s = None if max_age_s is None else float(max_age_s)
+        if self._max_age_s is not None:
+            if not (np.isfinite(self._max_age_s) and self._max_age_s > 0):
+                raise ValueError(f"max_age_s must be > 0, got {max_age_s}")
+            # (header.utime of the last message, time it first arrived)
+            self._seen = self.DeclareAbstractState(AbstractValue.Make((-1, 0.0)))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self._max_age_s / 4, 0.0, self._note_arrival)
+            tickets |= {self.abstract_state_ticket(self._seen), self.time_ticket()}
+        self.DeclareAbstractOutputPort("rgb_image", lambda: AbstractValue.Make(_empty_image()), self._calc, tickets)
+
+    def _note_arrival(self, context, state):
+        utime = int(self._input.Eval(context).header.utime) if self._input.HasValue(context) else -1
+        if utime != context.get_abstract_state(self._seen).get_value()[0]:
+            state.get_mutable_abstract_state(self._seen).set_value((utime, context.get_time()))
+
+    def _stale(self, context) -> bool:
+        if self._max_age_s is None:
+            return False
+        utime, t_arrived = context.get_abstract_state(self._seen).get_value()
+        return utime < 0 or context.get_time() - t_arrived > self._max_age_s
 
     @property
     def camera(self) -> CameraModel:
@@ -155,7 +177,7 @@ class LcmImageSource(LeafSystem):
 
     def _calc(self, context, output):
         msg = self._input.Eval(context)
-        img = self._pick(list(msg.images)[: max(0, msg.num_images)])
+        img = None if self._stale(context) else self._pick(list(msg.images)[: max(0, msg.num_images)])
         if img is None:
             output.set_value(_empty_image())
             return
@@ -171,10 +193,10 @@ class LcmImageSource(LeafSystem):
 
 
 def AddLcmImageSource(builder, camera: CameraModel, *, lcm, channel: str | None = None,
-                      frame_name: str | None = None):
+                      frame_name: str | None = None, max_age_s: float | None = None):
     """Add an ``LcmSubscriberSystem`` for ``lcmt_image_array`` on ``channel`` (default Drake's
     ``DRAKE_RGBD_CAMERA_IMAGES_<camera name>``) feeding an :class:`LcmImageSource`; returns the
-    source's ``rgb_image`` OutputPort.
+    source's ``rgb_image`` OutputPort (``max_age_s``: see :class:`LcmImageSource`).
 
     ``lcm``: a DrakeLcmInterface or an ``LcmInterfaceSystem`` in ``builder``; with a bare
     DrakeLcm, something must call its ``HandleSubscriptions`` (an ``LcmInterfaceSystem`` in the
@@ -186,7 +208,8 @@ def AddLcmImageSource(builder, camera: CameraModel, *, lcm, channel: str | None 
     channel = channel or DRAKE_CAMERA_CHANNEL_PREFIX + camera.name
     subscriber = builder.AddNamedSystem(f"{camera.name}.lcm_images", LcmSubscriberSystem.Make(
         channel=channel, lcm_type=lcmt_image_array, lcm=lcm, use_cpp_serializer=False))
-    source = builder.AddNamedSystem(f"{camera.name}.image_source", LcmImageSource(camera, frame_name=frame_name))
+    source = builder.AddNamedSystem(f"{camera.name}.image_source", LcmImageSource(camera, frame_name=frame_name,
+                                                                                      max_age_s=max_age_s))
     builder.Connect(subscriber.get_output_port(), source.get_input_port())
     return source.GetOutputPort("rgb_image")
 
@@ -279,18 +302,22 @@ class VideoCaptureSource(LeafSystem):
     ``fps``, else the capture's, else :data:`DEFAULT_FPS`): replaying a video file or image
     sequence gives frame k at time k/fps; a live camera or stream paces itself when simulated in
     real time (the read waits for the next frame). At the end of a file the last frame stays
-    (``loop=True`` starts again). ``source``: see :func:`open_video_source`.
+    (``loop=True`` starts again); with ``max_age_s`` (for live cameras) an empty image once no
+    frame has come for that long. ``source``: see :func:`open_video_source`.
 
     The capture is a resource of the system, not of a context: one simulation per source.
     Raises ``InputError`` naming the source when it cannot be opened, gives no first frame (both
     when the system is made), or gives frames of a size other than the camera file's.
     """
 
-    def __init__(self, camera: CameraModel, source, *, fps: float | None = None, loop: bool = False):
+    def __init__(self, camera: CameraModel, source, *, fps: float | None = None, loop: bool = False,
+                 max_age_s: float | None = None):
         super().__init__()
         import cv2
 
         self._camera = camera
+        self._max_age_s = None if max_age_s is None else float(max_age_s)
+        self._last_frame_s = 0.0
         self._source = str(source)
         self._loop = bool(loop)
         self._cap = open_video_source(source, camera)
@@ -346,7 +373,10 @@ class VideoCaptureSource(LeafSystem):
     def _update(self, context, state):
         image = self._next_image()
         if image is not None:  # else the end of the file or a dropped frame: keep the last one
+            self._last_frame_s = context.get_time()
             state.get_mutable_abstract_state(self._state).set_value(image)
+        elif self._max_age_s is not None and context.get_time() - self._last_frame_s > self._max_age_s:
+            state.get_mutable_abstract_state(self._state).set_value(_empty_image())
 
     def release(self) -> None:
         """Close the capture (a device is freed for other programs)."""
