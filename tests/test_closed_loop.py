@@ -432,6 +432,21 @@ def test_replans_after_the_first_shorten_for_at_most_their_own_budget():
     assert settings.shorten_time_s == 0.5
 
 
+def test_the_closed_loop_can_plan_with_more_prepush_clearance_than_the_problem():
+    from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    task = fixed_problem(POSES).make_task(0)
+    default = Replanner(task, ReplanSettings())
+    assert default.planner.sampler.clearance == pytest.approx(0.05 * 4.0)  # 5% of the block side
+    settings = replan_settings(ClosedLoopConfig(prepush_clearance_m=0.00635), meters_per_unit=0.00635,
+                               problem=task.problem, table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert settings.prepush_clearance == pytest.approx(1.0)
+    assert Replanner(task, settings).planner.sampler.clearance == pytest.approx(1.0)
+    assert closed_loop_errors(ClosedLoopConfig(prepush_clearance_m=-1.0)) == [
+        ("prepush_clearance_m", "must be >= 0, got -1.0")]
+
+
 # --------------------------------------------------------------------------- the Drake diagram
 def _port_names(system, kind):
     n = system.num_input_ports() if kind == "input" else system.num_output_ports()
@@ -518,3 +533,6 @@ def test_a_short_closed_loop_in_drake_solves_the_tiny_scenario(estimator):
     assert log["mode"] == "solved" and log["final_source"] == "ground_truth"
     assert log["final_objects_at_goal"] == 2 and [b["id"] for b in log["blocks"]] == [0, 1]
     assert all(b["at_goal"] and b["position_error_mm"] <= 35.0 for b in log["blocks"])
+    # the true heights and tilts: both blocks lie flat on the table (half of a 25.4 mm cube up)
+    assert all(abs(b["height_m"] - 0.0127) < 0.002 and b["tilt_deg"] < 2.0 for b in log["blocks"])
+    assert log["blocks_not_flat"] == []

@@ -119,6 +119,17 @@ class PlannerParams:
     # found, as the paper does)
     shorten_time_s: float = 10.0
     shorten_candidates: int = 16
+    # which blocks in the way of a block not at its goal (near its straight path to the goal,
+    # or behind it) random pushes may also move, across that path: "free" (blocks with no goal;
+    # the paper's problems have none, so there it changes nothing), "all" (also blocks already
+    # at goal, e.g. a letter closed around a block of another letter), "none" (only blocks not
+    # at goal are pushed, as in the paper)
+    push_obstacles: str = "free"
+    # while a block of another goal is inside the box of a shape goal (an assignment whose
+    # slots fill most of their box: a letter), greedy pushes move that block first and leave
+    # the shape's own blocks alone, so the shape does not close around it (false: the paper's
+    # policy; no effect on problems without such goals)
+    clear_shapes: bool = True
     # where pushed blocks must stay: "inner" (only the pusher may enter the
     # out-of-bounds band: the paper's purpose for it) or "workspace" (blocks may enter
     # the band too); see surrogate.base.block_bounds
@@ -128,6 +139,9 @@ class PlannerParams:
 _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
 INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_candidates")
 """The :class:`PlannerParams` fields that are integers (the other numbers are floats)."""
+PUSH_OBSTACLES = ("none", "free", "all")
+BOOL_PLANNER_FIELDS = ("clear_shapes",)
+"""The :class:`PlannerParams` fields that are true or false."""
 MAX_GREEDY_CANDIDATES = 256
 
 
@@ -136,12 +150,16 @@ def check_planner_value(key: str, value: Any) -> None:
     :class:`PlannerParams` field ``key``: the one rule for problem files and ``--set``."""
     if key not in _PLANNER_FIELDS:
         raise ValueError(f"is not a planner parameter (one of {', '.join(_PLANNER_FIELDS)})")
-    choices = {"velocity_set": VELOCITY_SETS, "block_region": BLOCK_REGIONS}.get(key)
+    choices = {"velocity_set": VELOCITY_SETS, "block_region": BLOCK_REGIONS, "push_obstacles": PUSH_OBSTACLES}.get(key)
     if choices is not None:
         if value not in choices:
             raise ValueError(f"must be one of {', '.join(choices)}, got {excerpt(value)}")
         return
     if key == "prepush_clearance" and value is None:
+        return
+    if key in BOOL_PLANNER_FIELDS:
+        if not isinstance(value, bool):
+            raise ValueError(f"must be true or false, got {excerpt(value)}")
         return
     number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if key in INTEGER_PLANNER_FIELDS:

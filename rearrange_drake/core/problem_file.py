@@ -370,7 +370,8 @@ def _parse_planner(node: YamlNode) -> PlannerParams:
         except ValueError as exc:
             head, got, _ = str(exc).rpartition(", got ")  # echo the value as a short excerpt
             raise node.fail(key, f"{head}, got {excerpt(value)}" if got else str(exc)) from None
-        values[key] = float(value) if isinstance(value, (int, float)) and key not in INTEGER_PLANNER_FIELDS else value
+        values[key] = (float(value) if isinstance(value, (int, float)) and not isinstance(value, bool)
+                        and key not in INTEGER_PLANNER_FIELDS else value)
     return PlannerParams(**values)
 
 

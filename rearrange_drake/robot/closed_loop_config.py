@@ -38,6 +38,10 @@ class ClosedLoopConfig:
     - ``goal_margin_m``: plan to, and call the job done at, every goal tolerance less this
       margin (at most half the tolerance): a margin against the estimate's error, so that a
       state seen as solved is solved.
+    - ``prepush_clearance_m``: how far behind a block's face the fence lands before a push
+      (None: the problem's ``planner.prepush_clearance``, by default 5% of the smallest block
+      side); more leaves room for the arm's tracking error, so the fence does not land on the
+      block's edge and tip it.
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
@@ -67,6 +71,7 @@ class ClosedLoopConfig:
     pusher_margin_m: float = 0.04
     goal_margin_m: float = 0.0002
     replan_shorten_time_s: float = 1.0
+    prepush_clearance_m: Optional[float] = None
     settle_s: float = 0.2
     max_pushes: int = 2000
     max_sim_time_s: float = 1800.0
@@ -100,6 +105,7 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("pusher_margin_m")
     nonneg("goal_margin_m")
     nonneg("replan_shorten_time_s")
+    nonneg("prepush_clearance_m", allow_none=True)
     nonneg("settle_s")
     nonneg("max_sim_time_s", positive=True)
     nonneg("first_estimate_timeout_s")

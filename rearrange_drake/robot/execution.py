@@ -23,6 +23,12 @@ from ..core.goals import Goals
 from .systems.push_loop import LoopState, PlannerStatus, PushRecord
 
 
+NOT_FLAT_TILT_DEG = 5.0
+NOT_FLAT_HEIGHT_M = 0.005
+"""A block whose final tilt or height (off the blocks' median) exceeds these is listed in
+the run log's ``blocks_not_flat`` (tipped, or resting on another block)."""
+
+
 @dataclass
 class RunOutcome:
     """How a run ended: the planner's last status and state, the true final block poses
@@ -35,6 +41,7 @@ class RunOutcome:
     sim_time_s: float
     wall_time_s: float
     interrupted: bool = False
+    final_heights_tilts: np.ndarray | None = None  # (n, 2): height (m) and tilt (deg) of each block; simulation only
 
 
 def SimulateRearrangement(diagram, simulator, *, max_sim_s: float | None = None,
@@ -73,10 +80,15 @@ def SimulateRearrangement(diagram, simulator, *, max_sim_s: float | None = None,
     except KeyboardInterrupt:
         interrupted = True
     loop = planner.get_loop_state(pctx)
-    final = None
+    final = lift = None
     if diagram.HasOutputPort("block_poses"):
         final = np.asarray(diagram.GetOutputPort("block_poses").Eval(context), float).reshape(-1, 3).copy()
-    return RunOutcome(loop.status, loop, final, context.get_time(), time.perf_counter() - wall0, interrupted)
+        station = diagram.GetSubsystemByName("station")
+        if station.HasSubsystemNamed("block_poses"):
+            poses = station.GetSubsystemByName("block_poses")
+            lift = poses.heights_and_tilts(poses.GetMyContextFromRoot(context))
+    return RunOutcome(loop.status, loop, final, context.get_time(), time.perf_counter() - wall0, interrupted,
+                      final_heights_tilts=lift)
 
 
 def _num(v, digits: int = 6):
@@ -151,6 +163,13 @@ def run_report(spec, outcome: RunOutcome, *, header: dict) -> dict:
         report["final_source"] = "estimate"
     if final is not None:
         rows = block_goal_errors(spec.task, final, spec.meters_per_unit)
+        if outcome.final_poses_m is not None and outcome.final_heights_tilts is not None:
+            for row, (z, tilt) in zip(rows, outcome.final_heights_tilts):
+                row["height_m"] = _num(z, 5)
+                row["tilt_deg"] = _num(tilt, 2)
+            z = outcome.final_heights_tilts[:, 0]
+            report["blocks_not_flat"] = [r["id"] for r, (h, tilt) in zip(rows, outcome.final_heights_tilts)
+                                         if tilt > NOT_FLAT_TILT_DEG or abs(h - np.median(z)) > NOT_FLAT_HEIGHT_M]
         report["blocks"] = rows
         pos = [r["position_error_mm"] for r in rows if r["position_error_mm"] is not None]
         yaw = [r["yaw_error_deg"] for r in rows if r["yaw_error_deg"] is not None]

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..problem import Problem
+from .shapes import intrusions
 
 _NESW = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 _OCT = np.array([[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(8)])
@@ -50,10 +51,21 @@ class PushSampler:
     goal), a lateral offset at which the pusher's motion hits the block, and backs the
     pusher up from the block along -v until its pre-push pose is collision-free (with
     ``clearance``). Pushes whose pre-push pose would leave the workspace are resampled.
+
+    ``obstacles`` says which other blocks random pushes may also pick when they are in the way
+    of a block not at goal (:meth:`obstructing`), to push them out of its path: ``free``
+    (blocks with no goal, marked by ``free``, bool per block), ``all`` (every block at goal,
+    free ones included) or ``none`` (the paper's sampler).
+
+    ``shapes`` (:func:`~rearrange_drake.core.planning.shapes.goal_shapes`): while a block of
+    another goal is inside a shape's box, greedy pushes leave that shape's blocks alone and
+    move the intruders (towards their own goals) first, so that a letter does not close around
+    them (unless nothing else is left to push).
     """
 
     def __init__(self, problem: Problem, *, velocity_set_name: str | None = None,
-                 clearance: float | None = None, max_tries: int = 20):
+                 clearance: float | None = None, max_tries: int = 20, obstacles: str = "none",
+                 free: np.ndarray | None = None, shapes: list | None = None):
         self.problem = problem
         self.velocities = velocity_set(velocity_set_name or problem.planner.velocity_set)
         self.sizes = problem.block_sizes
@@ -66,6 +78,12 @@ class PushSampler:
         self.hit_margin = 0.05 * min(min_side, problem.pusher.length)
         self.bounds = problem.workspace.bounds
         self.max_tries = max_tries
+        if obstacles not in ("none", "free", "all"):
+            raise ValueError(f"obstacles must be none, free or all, got {obstacles!r}")
+        self.obstacles = obstacles
+        self.shapes = list(shapes or [])
+        self.free = np.zeros(len(self.sizes), dtype=bool) if free is None else np.asarray(free, dtype=bool)
+        self.radius = 0.5 * np.hypot(self.sizes[:, 0], self.sizes[:, 1])  # half diagonal of each block
 
     def sample(self, state: np.ndarray, at_goal: np.ndarray, target: np.ndarray,
                rng: np.random.Generator, *, greedy: bool, greedy_distance: float,
@@ -75,15 +93,59 @@ class PushSampler:
         candidates = np.flatnonzero(~at_goal)
         if len(candidates) == 0:
             return None
+        if greedy and self.shapes:
+            held, intruders = intrusions(state, self.shapes)
+            if held.any():
+                first = np.flatnonzero(~at_goal & (intruders | ~held))
+                if len(first):
+                    candidates = first
+        away = {}
+        if not greedy and self.obstacles != "none":
+            pool = np.flatnonzero(at_goal & self.free if self.obstacles == "free" else at_goal)
+            if len(pool):
+                obstacles, dirs = self.obstructing(state, candidates, target, pool)
+                away = dict(zip(obstacles.tolist(), dirs))
+                candidates = np.concatenate([candidates, obstacles])
         dist = greedy_distance if greedy else random_distance
         for _ in range(self.max_tries):
             i = int(candidates[rng.integers(len(candidates))])
-            v = self._direction(state[i], target[i], rng, greedy)
+            if i in away:  # a block in the way: pushed out of it, across the mover's path
+                v = self._direction(state[i], state[i] + np.r_[away[i], 0.0], rng, True)
+            else:
+                v = self._direction(state[i], target[i], rng, greedy)
             start = self._prepush(state, i, v, rng)
             if start is not None:
                 return Push((start[0], start[1], math.atan2(v[1], v[0])), (float(v[0]), float(v[1])),
                             float(dist), greedy, i)
         return None
+
+    def obstructing(self, state: np.ndarray, movers: np.ndarray, target: np.ndarray, pool: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The blocks of ``pool`` in the way of ``movers`` (those a mover would touch moving
+        straight to its target, or standing behind it where a pusher would go: one block
+        diagonal plus the pusher's thickness back from it), and for each the unit direction out
+        of the way (away from the nearest mover's path, across it)."""
+        f = np.asarray(pool)
+        p = state[movers, :2]
+        d = target[movers, :2] - p
+        length = np.hypot(d[:, 0], d[:, 1])
+        u = d / np.maximum(length, 1e-12)[:, None]
+        back = 2.0 * self.radius[movers] + 2.0 * self.pht + self.clearance
+        q = state[f, :2][None, :, :] - p[:, None, :]  # (movers, pool, 2)
+        s = np.clip(np.einsum("mfk,mk->mf", q, u), -back[:, None], length[:, None])
+        off = q - s[..., None] * u[:, None, :]  # from the nearest point of each mover's path
+        gap = np.hypot(off[..., 0], off[..., 1])
+        slack = gap - (self.radius[movers][:, None] + self.radius[f][None, :] + self.clearance)
+        hit = (slack < 0).any(axis=0)
+        if not hit.any():
+            return f[:0], np.zeros((0, 2))
+        m = np.argmin(slack[:, hit], axis=0)  # the mover each obstacle is most in the way of
+        cols = np.flatnonzero(hit)
+        away = off[m, cols]
+        norm = np.hypot(away[:, 0], away[:, 1])
+        across = np.stack([-u[m, 1], u[m, 0]], axis=1)  # on the path's axis: either side will do
+        away = np.where(norm[:, None] > 1e-9, away / np.maximum(norm, 1e-12)[:, None], across)
+        return f[hit], away
 
     def _direction(self, pose, goal, rng, greedy) -> np.ndarray:
         if self.velocities is None:

@@ -26,6 +26,7 @@ from .actions import PushSampler
 from .forbidden import rejecter
 from .policy import EpsilonGreedyPolicy, PlanStep
 from .search import ProgressFn, epsilon_greedy, iterated_local_search
+from .shapes import goal_shapes
 from .shorten import prune, resimulate
 
 ALGORITHMS = ("ils", "egreedy")
@@ -86,7 +87,9 @@ class Planner:
         self.engine = (engine if isinstance(engine, PushEngine)
                        else make_engine(engine, task, block_region=self.params.block_region))
         self.sampler = PushSampler(task.problem, velocity_set_name=self.params.velocity_set,
-                                   clearance=self.params.prepush_clearance)
+                                   clearance=self.params.prepush_clearance, obstacles=self.params.push_obstacles,
+                                   free=self.engine.goals.arrays.block_group < 0,
+                                   shapes=goal_shapes(task) if self.params.clear_shapes else None)
         if pusher_bounds is not None or block_margin:
             set_regions(self.engine, self.sampler, pusher_bounds=pusher_bounds, block_margin=block_margin)
         check_substeps(task, self.params, self.engine)

@@ -69,6 +69,8 @@ class ReplanSettings:
     - ``shorten_time_s``: at most this long (wall seconds) of each replan after the first goes
       to shortening its plan once it reaches TERMINAL (the problem's ``planner.shorten_time_s``
       bounds it, and bounds the first plan's), so that replans stay quick.
+    - ``prepush_clearance``: the planner's pre-push clearance (length units) instead of the
+      problem's ``planner.prepush_clearance`` (None: the problem's).
     """
 
     algorithm: str = "ils"
@@ -84,6 +86,7 @@ class ReplanSettings:
     engine: str = "quasistatic"
     goal_margin: float = 0.0
     shorten_time_s: float = 1.0
+    prepush_clearance: float | None = None
 
     def __post_init__(self):
         for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin", "goal_margin", "shorten_time_s"):
@@ -147,7 +150,10 @@ class Replanner:
         s = self.settings
         self.task = tightened(task, s.goal_margin)
         self.seed = int(seed)
-        self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine,
+        params = self.task.problem.planner
+        if s.prepush_clearance is not None:
+            params = replace(params, prepush_clearance=float(s.prepush_clearance))
+        self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine, params=params,
                                pusher_bounds=s.pusher_bounds, block_margin=s.block_margin)
         self.goals: Goals = self.planner.engine.goals
         first = self.planner.params

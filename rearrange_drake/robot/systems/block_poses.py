@@ -47,5 +47,17 @@ class BlockPoses(LeafSystem):
             out[3 * k:3 * k + 3] = (p[0], p[1], np.arctan2(R[1, 0], R[0, 0]))
         output.SetFromVector(out)
 
+    def heights_and_tilts(self, context) -> np.ndarray:
+        """(n, 2): for each block its frame's height above the world origin (m) and its tilt
+        (deg): the angle between world z and the nearest of its axes (0 when lying flat on a
+        face; a block resting on another's edge or tipped shows here, not in ``block_poses``)."""
+        poses = self._body_poses.Eval(context)
+        out = np.empty((len(self._indices), 2))
+        for k, i in enumerate(self._indices):
+            X = poses[i]
+            out[k, 0] = X.translation()[2]
+            out[k, 1] = np.degrees(np.arccos(np.clip(np.max(np.abs(X.rotation().matrix()[2, :])), -1.0, 1.0)))
+        return out
+
 
 __all__ = ["BlockPoses"]

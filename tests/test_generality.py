@@ -1,0 +1,153 @@
+"""The generality suite (problems/suite) and what the planner does for problems beyond the paper's."""
+
+from __future__ import annotations
+
+import subprocess
+from dataclasses import replace
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rearrange_drake.core.errors import ProblemError
+from rearrange_drake.core.planning.actions import PushSampler
+from rearrange_drake.core.planning.planner import Planner
+from rearrange_drake.core.problem_file import load_problem, parse_problem
+
+ROOT = Path(__file__).resolve().parent.parent
+SUITE = ROOT / "problems" / "suite"
+SUITE_FILES = sorted(SUITE.glob("*.yaml"))
+
+
+def test_suite_files_are_generated_and_up_to_date():
+    proc = subprocess.run([sys.executable, str(SUITE / "generate.py"), "--check"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_suite_covers_the_categories_with_user_time_limits():
+    assert len(SUITE_FILES) >= 24
+    stems = [p.stem for p in SUITE_FILES]
+    for category in ("singulate", "separate", "reposition", "character", "word", "sort"):
+        assert sum(s.startswith(category) for s in stems) >= 2, category
+    sizes = {}
+    for path in SUITE_FILES:
+        problem = load_problem(str(path))
+        n = len(problem.blocks)
+        sizes[path.stem] = n
+        limit = problem.planner.time_limit_s
+        assert 0 < limit <= (600 if n >= 200 else 120), (path.name, limit)
+        # each file runs: the initial state of seed 0 can be drawn
+        assert problem.make_task(0).initial_state.shape == (n, 3)
+    assert max(sizes.values()) >= 300 and any(100 <= n < 200 for n in sizes.values())
+    mixed = load_problem(str(SUITE / "sort-mixed-sizes.yaml"))
+    assert len({tuple(b.size) for b in mixed.blocks}) == 3
+
+
+def _free_block_problem(push_obstacles=None):
+    """Block 0 must go from (-10, 0) to (10, 0); free block 1 sits on its way, free block 2 far off."""
+    planner = {"time_limit_s": 5}
+    if push_obstacles is not None:
+        planner["push_obstacles"] = push_obstacles
+    return parse_problem({
+        "name": "free", "units": {"length": "unit", "meters_per_unit": 0.00635, "angle": "deg"},
+        "workspace": {"size": [40, 40], "out_of_bounds": 2}, "pusher": {"shape": "fence", "length": 3, "thickness": 0.5},
+        "blocks": {"size": [4, 4], "classes": [{"name": "grey", "count": 3}]},
+        "initial": {"poses": [[-10, 0, 0], [0, 1, 0], [-12, 14, 0]]},
+        "goals": [{"blocks": {"ids": [0]}, "type": "euclidean", "points": [[10, 0, 0]], "weights": [1, 1, 0],
+                   "tolerance": 0.5}],
+        "planner": planner,
+    })
+
+
+def test_obstructing_finds_the_free_block_in_the_way_only():
+    problem = _free_block_problem()
+    task = problem.make_task(0)
+    sampler = PushSampler(problem, obstacles="free", free=np.array([False, True, True]))
+    state = task.initial_state
+    target = state.copy()
+    target[0] = [10, 0, 0]
+    blocks, away = sampler.obstructing(state, np.array([0]), target, np.array([1, 2]))
+    assert blocks.tolist() == [1]
+    np.testing.assert_allclose(away, [[0.0, 1.0]])  # it sits above the path: pushed further up
+    # moved out of the corridor: nothing is in the way
+    state = state.copy()
+    state[1] = [0, 9, 0]
+    assert sampler.obstructing(state, np.array([0]), target, np.array([1, 2]))[0].tolist() == []
+
+
+@pytest.mark.parametrize("push_obstacles, expect_free", [(None, True), ("free", True), ("all", True),
+                                                         ("none", False)])
+def test_random_pushes_move_free_blocks_in_the_way(push_obstacles, expect_free):
+    problem = _free_block_problem(push_obstacles)
+    planner = Planner(problem.make_task(0))
+    state = planner.task.initial_state
+    at_goal, target = planner.engine.goals.status(state)
+    rng = np.random.default_rng(3)
+    picked = {planner.sampler.sample(state, at_goal, target, rng, greedy=False, greedy_distance=20,
+                                     random_distance=4).block for _ in range(200)}
+    assert 2 not in picked  # the far free block is never pushed
+    assert (1 in picked) == expect_free
+    assert 0 in picked
+
+
+def test_push_obstacles_must_be_a_known_choice():
+    with pytest.raises(ProblemError, match=r"planner\.push_obstacles: must be one of none, free, all, got 1"):
+        _free_block_problem(1)
+
+
+def test_all_lets_random_pushes_move_blocks_at_goal_that_are_in_the_way():
+    """Block 1 is at its own goal but on block 0's path (e.g. a closed letter around a block of
+    another): only push_obstacles: all lets a random push move it."""
+    def problem(mode):
+        return parse_problem({
+            "name": "closed", "units": {"length": "unit", "meters_per_unit": 0.00635, "angle": "deg"},
+            "workspace": {"size": [40, 40], "out_of_bounds": 2},
+            "pusher": {"shape": "fence", "length": 3, "thickness": 0.5},
+            "blocks": {"size": [4, 4], "classes": [{"name": "grey", "count": 3}]},
+            "initial": {"poses": [[-10, 0, 0], [0, 1, 0], [-12, 14, 0]]},
+            "goals": [{"blocks": {"ids": [0, 1, 2]}, "type": "euclidean",
+                       "points": [[10, 0, 0], [0, 1, 0], [-12, 14, 0]], "weights": [1, 1, 0], "tolerance": 0.5}],
+            "planner": {"time_limit_s": 5, "push_obstacles": mode},
+        })
+
+    for mode, expect in (("free", {0}), ("all", {0, 1})):
+        planner = Planner(problem(mode).make_task(0))
+        state = planner.task.initial_state
+        at_goal, target = planner.engine.goals.status(state)
+        rng = np.random.default_rng(5)
+        picked = {planner.sampler.sample(state, at_goal, target, rng, greedy=False, greedy_distance=20,
+                                         random_distance=4).block for _ in range(200)}
+        assert picked == expect, mode
+
+
+def test_letters_are_shapes_and_hold_their_blocks_while_a_foreign_block_is_inside():
+    from rearrange_drake.core.planning.shapes import goal_shapes, intrusions
+
+    problem = load_problem(str(SUITE / "word-2026.yaml"))
+    task = problem.make_task(0)
+    shapes = goal_shapes(task)
+    assert len(shapes) == 4  # one per letter (2, 0, 2, 6)
+    assert goal_shapes(load_problem("separate-25").make_task(0)) == []  # one goal over every block
+    assert goal_shapes(load_problem("sorting-24").make_task(0)) == []  # regions, not shapes
+    zero = shapes[1]
+    x0, x1, y0, y1 = zero.box
+    state = task.initial_state.copy()
+    foreign = int(np.flatnonzero(~zero.members)[0])
+    state[foreign, :2] = [(x0 + x1) / 2, (y0 + y1) / 2]  # in the 0's hole
+    held, intruders = intrusions(state, shapes)
+    assert intruders[foreign]
+    assert held[zero.members].all()
+
+    planner = Planner(task)
+    at_goal, target = planner.engine.goals.status(state)
+    rng = np.random.default_rng(0)
+    picked = {planner.sampler.sample(state, at_goal, target, rng, greedy=True, greedy_distance=100,
+                                     random_distance=25).block for _ in range(100)}
+    # the 0's blocks wait (unless they are intruders in another letter's box themselves)
+    assert not any(zero.members[i] and not intruders[i] for i in picked)
+    assert foreign in picked and all(intruders[i] or not held[i] for i in picked)
+    off = Planner(task, params=replace(problem.planner, clear_shapes=False))
+    picked = {off.sampler.sample(state, at_goal, target, rng, greedy=True, greedy_distance=100,
+                                 random_distance=25).block for _ in range(100)}
+    assert any(zero.members[i] and not intruders[i] for i in picked)
