@@ -151,3 +151,13 @@ def test_letters_are_shapes_and_hold_their_blocks_while_a_foreign_block_is_insid
     picked = {off.sampler.sample(state, at_goal, target, rng, greedy=True, greedy_distance=100,
                                  random_distance=25).block for _ in range(100)}
     assert any(zero.members[i] and not intruders[i] for i in picked)
+
+
+def test_word_problems_get_a_time_limit_that_grows_with_the_word():
+    from rearrange_drake.core.words import make_word_problem, word_time_limit_s
+
+    assert [word_time_limit_s(n) for n in (32, 64, 65, 150, 276, 1000)] == [120, 120, 240, 360, 600, 600]
+    assert make_word_problem("IcRa")["planner"]["time_limit_s"] == 120  # the library's Word-IcRa
+    long = make_word_problem("HELLO WORLD 2026", workspace_mm=(2400.0, 900.0))
+    n = sum(c["count"] for c in long["blocks"]["classes"])
+    assert n > 128 and long["planner"]["time_limit_s"] == word_time_limit_s(n) > 120

@@ -19,6 +19,7 @@ import time
 import numpy as np
 import pytest
 
+from conftest import default_sigint
 from rearrange_drake.robot.arm_model import VELOCITY_LIMITS_RAD_PER_S
 
 PORT_BASE = 7600 + (os.getpid() % 50) * 8  # distinct ports for concurrent test sessions
@@ -201,3 +202,36 @@ def test_hil_holds_while_status_is_lost_then_resumes(hardware_sim, tmp_path):
     assert max(np.abs(q - held[0]).max() for q in after) > 1e-3  # and moved again after
     # the replayed motion continues from the held position without a jump
     assert np.all(_max_joint_step(listener.commands) <= np.array(VELOCITY_LIMITS_RAD_PER_S) * PERIOD_S + 1e-9)
+
+
+def test_hil_ctrl_c_holds_the_arm_then_exits_130(hardware_sim, tmp_path):
+    proc, _ = hardware_sim(3)
+    listener = Listener(_url(3))
+    run = subprocess.Popen(_rearrange("run", "tiny", "--hardware", "--lcm-url", _url(3), "--quiet",
+                                      "--out", str(tmp_path / "run.json")),
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
+                           preexec_fn=default_sigint)
+    try:
+        deadline = time.monotonic() + 90
+        while not listener._raw["IIWA_COMMAND"] and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert listener._raw["IIWA_COMMAND"], "no command was sent"
+        time.sleep(1.5)  # into the first push's motion
+        t_int = time.monotonic()
+        run.send_signal(2)  # Ctrl-C
+        out, err = run.communicate(timeout=30)
+        t_end = time.monotonic()
+    finally:
+        if run.poll() is None:
+            run.kill()
+        listener.close()
+    _stop(proc)
+    assert run.returncode == 130, out + err
+    before = [np.array(m.joint_position) for t, m in listener.commands if t < t_int]
+    assert max(np.abs(q - before[-1]).max() for q in before[-100:]) > 1e-3  # the arm was moving
+    # after the interrupt (and the commands already in flight), every command holds one position
+    held = [np.array(m.joint_position) for t, m in listener.commands if t_int + 0.1 < t <= t_end]
+    assert len(held) > 20
+    assert max(np.abs(q - held[-1]).max() for q in held) == 0.0
+    log = json.loads((tmp_path / "run.json").read_text())
+    assert log["mode"] == "interrupted"

@@ -37,6 +37,14 @@ REAL_PUSHER = {"shape": "fence", "length": 19.05, "thickness": 6.0}
 WORD_PLANNER = {"velocity_set": "nesw", "greedy_distance": 100.0, "random_distance": 25.0,
                 "greedy_probability": 0.9999, "rho0": 1.7, "time_limit_s": 120.0}
 
+
+
+def word_time_limit_s(num_blocks: int) -> float:
+    """The planning time limit written for a word of ``num_blocks`` blocks: Word-IcRa's 120 s
+    per started 64 blocks, at most 600 s (the generality suite's limits for 200+ blocks)."""
+    return float(min(600, 120 * max(1, -(-int(num_blocks) // 64))))
+
+
 # Simulated set-up of the paper (section VI-A/B), in paper units (1 unit = 6.35 mm).
 PAPER_UNITS = {"length": "unit", "meters_per_unit": 0.00635, "angle": "deg"}
 CHARACTER_PLANNER = {"velocity_set": "nesw", "greedy_distance": 20.0, "random_distance": 4.0,
@@ -172,7 +180,7 @@ def make_word_problem(text: str, *, colors: list[str] | None = None,
                    "points": [[_r(x), _r(y), 0.0] for x, y in pts],
                    "weights": [float(w) for w in weights], "tolerance": float(tolerance_mm)}
                   for cname, _, pts in letters],
-        "planner": dict(WORD_PLANNER),
+        "planner": dict(WORD_PLANNER, time_limit_s=word_time_limit_s(total)),
     }
     parse_problem(data, source=source, default_name=data["name"])
     return data

@@ -61,7 +61,13 @@ def _hold(simulator, seconds: float) -> None:
     if seconds <= 0:
         return
     try:
-        simulator.AdvanceTo(simulator.get_context().get_time() + seconds)
+        try:
+            simulator.AdvanceTo(simulator.get_context().get_time() + seconds)
+        except RuntimeError:
+            # Ctrl-C arrived inside a step (in a Python system's callback): the simulator refuses
+            # to go on until it is initialized again; the stopped guard keeps holding through it
+            simulator.Initialize()
+            simulator.AdvanceTo(simulator.get_context().get_time() + seconds)
     except KeyboardInterrupt:
         pass
 
