@@ -8,7 +8,8 @@ repository root::
         --algorithms ils --trials 10 --out benchmarks/results/generality
     python benchmarks/generality.py benchmarks/results/generality [more folders] > table.md
 
-A problem counts as passing when at least 95% of its trials solved (10 of 10 for 10 trials).
+A problem counts as passing when at least 95% of its trials solved (10 of 10 for 10 trials);
+with fewer than 10 trials it gets no verdict.
 Median time to solve counts unsolved trials as never solving ('not solved' when half or more
 did not); median pushes are over solved trials.
 """
@@ -26,6 +27,7 @@ sys.path.insert(0, str(HERE.parent))
 from rearrange_drake.bench.results import read_trials  # noqa: E402
 from rearrange_drake.bench.stats import censored_quantile, median, wilson_interval  # noqa: E402
 
+MIN_TRIALS = 10  # fewer trials than this: no pass / fail verdict
 ORDER = ("singulate", "separate", "reposition", "character", "word", "sort")
 
 
@@ -47,12 +49,18 @@ def rows(folders: list[str]) -> list[dict]:
             "median_time_s": med, "median_pushes": median([t["pushes"] for t in solved]) if solved else None,
             "at_goal": sum(t.get("objects_at_goal") or 0 for t in trials) / max(1, sum(t.get("num_objects") or 0
                                                                                      for t in trials)),
-            "passes": k >= 0.95 * n,
+            "passes": k >= 0.95 * n if n >= MIN_TRIALS else None,
         })
     key = {c: i for i, c in enumerate(ORDER)}
     out.sort(key=lambda r: (next((key[c] for c in ORDER if r["problem"].startswith(c)), len(ORDER)),
                             r["blocks"] or 0, r["problem"]))
     return out
+
+
+def verdict(passes: bool | None, trials: int) -> str:
+    if passes is None:
+        return f"– (only {trials} trials)"
+    return "yes" if passes else "**no**"
 
 
 def table(rs: list[dict]) -> str:
@@ -64,10 +72,11 @@ def table(rs: list[dict]) -> str:
         pushes = "–" if r["median_pushes"] is None else f"{r['median_pushes']:.0f}"
         lines.append(f"| {r['problem']} | {r['blocks']} ({r['objects']}) | {r['limit_s']:g} | "
                      f"{r['solved']}/{r['trials']} [{100 * r['lo']:.0f}%, {100 * r['hi']:.0f}%] | {med} | {pushes} | "
-                     f"{100 * r['at_goal']:.1f}% | {'yes' if r['passes'] else '**no**'} |")
-    passing = sum(r["passes"] for r in rs)
+                     f"{100 * r['at_goal']:.1f}% | {verdict(r['passes'], r['trials'])} |")
+    judged = [r for r in rs if r["passes"] is not None]
     lines.append("")
-    lines.append(f"{passing} of {len(rs)} problems pass.")
+    lines.append(f"{sum(r['passes'] for r in judged)} of {len(judged)} problems with {MIN_TRIALS} or more trials pass"
+                 + (f"; {len(rs) - len(judged)} had fewer trials." if len(judged) < len(rs) else "."))
     return "\n".join(lines)
 
 
