@@ -22,7 +22,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from rearrange_drake.core.words import (  # noqa: E402
-    dump_problem, make_character_problem, make_word_problem, write_problem,
+    make_character_problem, make_word_problem, sync_problem_files,
 )
 
 CHARACTER_HEADER = """\
@@ -69,21 +69,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="only check that the files are up to date")
     parser.add_argument("--out", type=Path, default=HERE, help="folder to write (default: this one)")
     args = parser.parse_args(argv)
-    stale = []
-    for fname, (data, header) in library_files().items():
-        path = args.out / fname
-        text = dump_problem(data, header)
-        current = path.read_text(encoding="utf-8") if path.is_file() else None
-        if current == text:
-            continue
-        if args.check:
-            stale.append(fname)
-        else:
-            write_problem(data, path, header)
-            print(f"wrote {path}")
-    if stale:
-        print(f"stale or missing: {', '.join(stale)} (run python problems/generate.py)", file=sys.stderr)
+    files = library_files()
+    changed = sync_problem_files(files, args.out, check=args.check)
+    if args.check and changed:
+        print(f"stale or missing: {', '.join(changed)} (run python problems/generate.py)", file=sys.stderr)
         return 1
+    for fname in [] if args.check else changed:
+        print(f"wrote {args.out / fname}")
     return 0
 
 

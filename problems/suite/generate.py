@@ -11,7 +11,8 @@ blocks among many free ones, letters and words with holes (mixed case and digits
     python problems/suite/generate.py            # write the files
     python problems/suite/generate.py --check    # exit 1 if any file is missing or stale
 
-Benchmark: ``rearrange bench problems/suite/*.yaml --trials 10`` (see benchmarks/generality.md).
+Benchmark: ``rearrange bench --problems <the files, comma-separated> --trials 10`` (the commands are in
+benchmarks/generality.md).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
 from rearrange_drake.core.words import (  # noqa: E402
-    dump_problem, make_character_problem, make_word_problem, write_problem,
+    make_character_problem, make_word_problem, sync_problem_files,
 )
 
 UNITS = {"length": "unit", "meters_per_unit": 0.00635, "angle": "deg"}
@@ -161,7 +162,7 @@ def arrange() -> dict[str, dict]:
         data["planner"]["time_limit_s"] = 60
         out[data["name"]] = data
     words = {
-        "word-ROBOT": ("ROBOT", (600.0, 380.0), "five capitals, four with holes (R, O, B, O), 50 blocks"),
+        "word-ROBOT": ("ROBOT", (600.0, 380.0), "five capitals, four with holes (R, O, B, O), 43 blocks"),
         "word-aBc8": ("aBc8", (420.0, 330.0), "mixed case and a digit, holes in a, B and 8"),
         "word-2026": ("2026", (420.0, 330.0), "digits, holes in 0 and 6"),
     }
@@ -248,22 +249,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="only check that the files are up to date")
     parser.add_argument("--out", type=Path, default=HERE, help="folder to write (default: this one)")
     args = parser.parse_args(argv)
-    stale = []
-    for stem, data in suite().items():
-        path = args.out / f"{stem}.yaml"
-        header = HEADER.format(description=data["description"])
-        text = dump_problem(data, header)
-        current = path.read_text(encoding="utf-8") if path.is_file() else None
-        if current == text:
-            continue
-        if args.check:
-            stale.append(path.name)
-        else:
-            write_problem(data, path, header)
-            print(f"wrote {path.name}")
-    if stale:
-        print(f"stale or missing: {', '.join(stale)} (run python problems/suite/generate.py)", file=sys.stderr)
+    files = {f"{stem}.yaml": (data, HEADER.format(description=data["description"]))
+             for stem, data in suite().items()}
+    changed = sync_problem_files(files, args.out, check=args.check)
+    if args.check and changed:
+        print(f"stale or missing: {', '.join(changed)} (run python problems/suite/generate.py)", file=sys.stderr)
         return 1
+    for fname in [] if args.check else changed:
+        print(f"wrote {args.out / fname}")
     return 0
 
 

@@ -64,7 +64,7 @@ def cmd_hardware_sim(args) -> int:
 
     from ..core.errors import InputError
     from ..core.files import write_json_atomic
-    from ..robot.execution import block_goal_errors
+    from ..robot.execution import add_heights_tilts, block_goal_errors, block_heights_tilts
     from ..robot.hardware.hardware_sim import MakeHardwareSimulator
     from ..robot.station_spec import ResolveStationSpec
     from .targets import load_target
@@ -114,11 +114,7 @@ def cmd_hardware_sim(args) -> int:
     poses = diagram.GetOutputPort("block_poses").Eval(context)
     state = spec.to_problem(poses.reshape(-1, 3))
     rows = block_goal_errors(spec.task, state, spec.meters_per_unit)
-    station = diagram.GetSubsystemByName("station")
-    block_poses = station.GetSubsystemByName("block_poses")
-    for row, (z, tilt) in zip(rows, block_poses.heights_and_tilts(block_poses.GetMyContextFromRoot(context))):
-        row["height_m"] = round(float(z), 5)
-        row["tilt_deg"] = round(float(tilt), 2)
+    not_flat = add_heights_tilts(rows, block_heights_tilts(diagram, context))
     at_goal = sum(1 for r in rows if r["at_goal"])
     status = diagram.GetSubsystemByName("iiwa_status_publisher").link
     info(f"stopped at sim {t:.1f} s after {wall:.1f} s ({t / max(wall, 1e-9):.2f}x real time); "
@@ -126,7 +122,7 @@ def cmd_hardware_sim(args) -> int:
     if args.out is not None:
         write_json_atomic({"format": "rearrange-hardware-sim", "version": 1, "problem": spec.problem.name,
                            "seed": scenario.seed, "sim_time_s": round(t, 3), "wall_time_s": round(wall, 3),
-                           "objects_at_goal": at_goal, "blocks": rows,
+                           "objects_at_goal": at_goal, "blocks": rows, "blocks_not_flat": not_flat,
                            "status_sent": status.sent, "status_dropped": status.dropped}, args.out)
     return 0
 

@@ -239,6 +239,23 @@ def dump_problem(data: dict[str, Any], header: str | None = None) -> str:
     return text
 
 
+def sync_problem_files(files: dict[str, tuple[dict[str, Any], str | None]], folder: str | os.PathLike, *,
+                       check: bool) -> list[str]:
+    """Write each ``file name -> (data, header)`` into ``folder`` whose text differs from the
+    file there (``check``: write nothing). Returns the names that were (or, with ``check``,
+    would be) written."""
+    changed = []
+    for fname, (data, header) in files.items():
+        path = Path(folder) / fname
+        text = dump_problem(data, header)
+        if path.is_file() and path.read_text(encoding="utf-8") == text:
+            continue
+        changed.append(fname)
+        if not check:
+            write_problem(data, path, header)
+    return changed
+
+
 def write_problem(data: dict[str, Any], path: str | os.PathLike, header: str | None = None) -> Path:
     """Validate ``data`` with parse_problem and write it as YAML to ``path`` atomically
     (:func:`~rearrange_drake.core.files.write_bytes_atomic`: readers never see a half-written

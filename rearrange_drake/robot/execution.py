@@ -83,10 +83,7 @@ def SimulateRearrangement(diagram, simulator, *, max_sim_s: float | None = None,
     final = lift = None
     if diagram.HasOutputPort("block_poses"):
         final = np.asarray(diagram.GetOutputPort("block_poses").Eval(context), float).reshape(-1, 3).copy()
-        station = diagram.GetSubsystemByName("station")
-        if station.HasSubsystemNamed("block_poses"):
-            poses = station.GetSubsystemByName("block_poses")
-            lift = poses.heights_and_tilts(poses.GetMyContextFromRoot(context))
+        lift = block_heights_tilts(diagram, context)
     return RunOutcome(loop.status, loop, final, context.get_time(), time.perf_counter() - wall0, interrupted,
                       final_heights_tilts=lift)
 
@@ -137,6 +134,32 @@ def block_goal_errors(task, state: np.ndarray, meters_per_unit: float) -> list[d
     return rows
 
 
+def block_heights_tilts(diagram, context) -> np.ndarray | None:
+    """(n, 2) true height (m) and tilt (deg) of each block from the diagram's ``station``
+    (:meth:`BlockPoses.heights_and_tilts`), or None when it has no simulated plant."""
+    if not diagram.HasSubsystemNamed("station"):
+        return None
+    station = diagram.GetSubsystemByName("station")
+    if not station.HasSubsystemNamed("block_poses"):
+        return None
+    poses = station.GetSubsystemByName("block_poses")
+    return poses.heights_and_tilts(poses.GetMyContextFromRoot(context))
+
+
+def add_heights_tilts(rows: list[dict], heights_tilts: np.ndarray) -> list[int]:
+    """Add ``height_m`` and ``tilt_deg`` to each of ``rows`` (:func:`block_goal_errors`);
+    returns the ids of the blocks not lying flat (tilted more than NOT_FLAT_TILT_DEG, or more
+    than NOT_FLAT_HEIGHT_M off the blocks' median height)."""
+    z = np.median(heights_tilts[:, 0])
+    not_flat = []
+    for row, (h, tilt) in zip(rows, heights_tilts):
+        row["height_m"] = _num(h, 5)
+        row["tilt_deg"] = _num(tilt, 2)
+        if tilt > NOT_FLAT_TILT_DEG or abs(h - z) > NOT_FLAT_HEIGHT_M:
+            not_flat.append(row["id"])
+    return not_flat
+
+
 def run_report(spec, outcome: RunOutcome, *, header: dict) -> dict:
     """The run log: ``header`` (what was run), the outcome, every push, and (once the run has
     ended) each block's error against its goal from the true final poses (or the last
@@ -164,12 +187,7 @@ def run_report(spec, outcome: RunOutcome, *, header: dict) -> dict:
     if final is not None:
         rows = block_goal_errors(spec.task, final, spec.meters_per_unit)
         if outcome.final_poses_m is not None and outcome.final_heights_tilts is not None:
-            for row, (z, tilt) in zip(rows, outcome.final_heights_tilts):
-                row["height_m"] = _num(z, 5)
-                row["tilt_deg"] = _num(tilt, 2)
-            z = outcome.final_heights_tilts[:, 0]
-            report["blocks_not_flat"] = [r["id"] for r, (h, tilt) in zip(rows, outcome.final_heights_tilts)
-                                         if tilt > NOT_FLAT_TILT_DEG or abs(h - np.median(z)) > NOT_FLAT_HEIGHT_M]
+            report["blocks_not_flat"] = add_heights_tilts(rows, outcome.final_heights_tilts)
         report["blocks"] = rows
         pos = [r["position_error_mm"] for r in rows if r["position_error_mm"] is not None]
         yaw = [r["yaw_error_deg"] for r in rows if r["yaw_error_deg"] is not None]
@@ -213,5 +231,5 @@ def AddGoalMarkers(meshcat, task, meters_per_unit: float, prefix: str = "goals")
     return count
 
 
-__all__ = ["AddGoalMarkers", "RunOutcome", "SimulateRearrangement", "block_goal_errors", "push_record_json",
-           "run_report"]
+__all__ = ["AddGoalMarkers", "RunOutcome", "SimulateRearrangement", "add_heights_tilts", "block_goal_errors",
+           "block_heights_tilts", "push_record_json", "run_report"]
