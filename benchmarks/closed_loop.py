@@ -76,11 +76,18 @@ VARIANTS = {
     # default settings, the AprilTag estimator's measured error (benchmarks/perception.md:
     # 0.028 mm and 0.16 deg mean on rendered scenes) as the noise
     "apriltag-noise": {},
+    # a single TERMINAL observation ends the run
+    "no-confirm": {"confirm_s": 0.0},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
+# Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00
+# UTC: no goal margin, no plan shortening, no confirmation of a solved observation, the paper's
+# sampler), kept in the results for comparison; they cannot be re-run with this code.
+EARLIER_VARIANTS = ("earlier-default", "earlier-apriltag-noise")
 NOISE_SCALE = {"noise-free": 0.0, "noise-avg-10": 1.0 / math.sqrt(10.0)}
-CONFIG_VARIANTS = ("default", "replan-every-push", "no-repair", "deviation-inf")
-NOISE_VARIANTS = ("default", "apriltag-noise", "noise-avg-10", "noise-free")
+# the variants of these two tables ran with the earlier code: their baseline is earlier-default
+CONFIG_VARIANTS = ("earlier-default", "replan-every-push", "no-repair", "deviation-inf")
+NOISE_VARIANTS = ("earlier-default", "earlier-apriltag-noise", "noise-avg-10", "noise-free")
 PLANAR_BEGIN = "<!-- closed_loop.py report: planar begin -->"
 PLANAR_END = "<!-- closed_loop.py report: planar end -->"
 PLANAR_HEADING = "## Planar proxy (Box2D world)"
@@ -190,6 +197,7 @@ def run_one(spec: dict) -> dict:
         "aborted": int(status.pushes_aborted),
         "replans": int(status.replans),
         "repairs": int(status.repairs),
+        "unconfirmed": int(status.unconfirmed),
         "kinds": dict(kinds),
         "faults": dict(faults),
         "sim_s": round(float(sim_s), 2),
@@ -444,6 +452,8 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "--variant noise-free",
          "python benchmarks/closed_loop.py planar --trials 20 --problems singulate-33,separate-25,character,"
          "sorting-24 --variant apriltag-noise --modes closed",
+         "python benchmarks/closed_loop.py planar --trials 20 --problems singulate-33,separate-25,character,"
+         "sorting-24 --variant no-confirm",
          "python benchmarks/closed_loop.py report",
          "```", "",
          f"- Machine: {machine.get('cpu', '?')}, {machine.get('nproc', '?')} cores (`nproc`), Python "
@@ -462,7 +472,8 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "`ClosedLoopConfig` (deviation 2 mm / 0.2 rad, repair on, first plan at the problem's time limit, "
          "replans 3 s, 3 stalled replans fail the run, caps 2000 pushes and 1800 simulated s).",
          "- Success: the world's TRUE final state is TERMINAL (`Goals(task).is_terminal`); the loop itself "
-         "stops at the first TERMINAL observation. Trial N uses seed N; character trial N plans letter N mod 26. "
+         "stops at the first TERMINAL observation (confirmed by the average of the next second's estimates, "
+         "except in the no-confirm rows). Trial N uses seed N; character trial N plans letter N mod 26. "
          "Intervals: 95% Wilson score. Medians over all runs of the row (solved or not).",
          "- Prediction error: per push, the largest block position error of the observation against the "
          "surrogate's prediction for that push (including the observation noise); the cell is the median over "
@@ -472,13 +483,20 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "### Open vs closed loop (default settings)", "",
          "Rows `closed, apriltag-noise`: the same closed loop with the estimator's error measured on rendered "
          f"scenes as the noise (σ = {NOISE_ABSOLUTE['apriltag-noise'][0] * 1e3:g} mm, "
-         f"{NOISE_ABSOLUTE['apriltag-noise'][1]:g} rad).", "",
+         f"{NOISE_ABSOLUTE['apriltag-noise'][1]:g} rad). The default averages the estimates of the second after "
+         "a TERMINAL observation and stops only if the average is TERMINAL too (`confirm_s`); rows `no-confirm`: "
+         "`confirm_s = 0`, a single TERMINAL observation ends the run. Rows `earlier-...` (and the open-loop "
+         "rows, and the two variant tables below): runs made with the code of 2026-12-16 13:00-15:00 UTC "
+         "(no `goal_margin_m`, no plan shortening, no confirmation, the paper's sampler), kept for "
+         "comparison.", "",
          "| problem | mode | success [95% Wilson] | objects at goal | median pushes | median replans / repairs "
          "/ aborted | prediction error median / p90 (mm) | median planning wall (s) | median wall (s) | "
          "median simulated (s) |",
          "|---|---|---|---|---|---|---|---|---|---|"]
     for p in problems:
-        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "apriltag-noise")):
+        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "earlier-default"),
+                              ("closed", "no-confirm"), ("closed", "apriltag-noise"),
+                              ("closed", "earlier-apriltag-noise")):
             rs = sorted((r for r in records if r["problem"] == p and r["mode"] == mode and r["variant"] == variant),
                         key=lambda r: r["seed"])
             if not rs:
@@ -506,19 +524,20 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
                             "straight to a replan); `deviation-inf`: `deviation_m = inf`, which in `Replanner` "
                             "means the position test never fails: the plan is followed until a yaw error over "
                             "0.2 rad, an aborted push or the plan's end (the `ReplanSettings` docstring says inf "
-                            "replans after every push; the code does the opposite); `default`: the default config "
-                            "(its seeds 0–9 from the table above).")
+                            "replans after every push; the code does the opposite); `earlier-default`: the "
+                            "default config of the same earlier code (its seeds 0–9 from the table above). All "
+                            "ran with the earlier code (see above).")
     nprob = [p for p in problems if any(r["problem"] == p and r["variant"] in NOISE_VARIANTS[1:] for r in records)]
     if nprob:
-        L += ["", "### Variants: what the observation noise costs (closed loop, default config, seeds 0–9)", ""]
+        L += ["", "### Variants: what the observation noise costs (closed loop, earlier code, seeds 0–9)", ""]
         am, ar = NOISE_ABSOLUTE["apriltag-noise"]
         L += _variant_table(records, nprob, NOISE_VARIANTS,
                             f"`apriltag-noise`: σ = {am * 1e3:g} mm, {ar:g} rad (the AprilTag estimator's error on "
                             "rendered scenes, benchmarks/perception.md: 0.028 mm and 0.16° mean); "
                             f"`noise-avg-10`: noise σ / √10 ({NOISE_M * 1e3 / math.sqrt(10):.2f} mm, "
                             f"{NOISE_RAD / math.sqrt(10):.4f} rad), what averaging 10 frames of the resting "
-                            "blocks would give; `noise-free`: exact observations; `default`: σ = "
-                            f"{NOISE_M * 1e3:g} mm, {NOISE_RAD:g} rad.")
+                            "blocks would give; `noise-free`: exact observations; `earlier-default`: σ = "
+                            f"{NOISE_M * 1e3:g} mm, {NOISE_RAD:g} rad. All ran with the earlier code (see above).")
     fails = sorted((r for r in records if not r["solved"]),
                    key=lambda r: (r["variant"] != "default", r["variant"], r["mode"], r["problem"], r["seed"]))
     L += ["", "### Runs not solved", ""]

@@ -409,6 +409,40 @@ def test_the_goal_margin_keeps_a_state_at_the_tolerance_edge_from_counting_as_so
     assert d.kind in ("replan", "repair") and d.step is not None  # pushes them further in
 
 
+def test_a_terminal_observation_is_confirmed_before_the_run_counts_as_solved():
+    # block 0 lies 0.04 units (0.25 mm, about one noise sigma) outside its tightened tolerance:
+    # one noisy frame in a few sees it inside; the average of a second of frames does not
+    margin = ClosedLoopConfig().goal_margin_m / 0.00635
+    edge = 3.0 - margin + 0.04
+    poses = [(9 + edge, 9, 0), (9 - 2.0, 9, 0), (-9 + 2.0, -9, 0), (-9 - 2.0, -9, 0)]
+    task = fixed_problem(poses).make_task(0)
+    assert not Goals(task).is_terminal(task.initial_state)
+    fast = dict(first_plan_time_s=30.0, replan_time_s=30.0, max_iterations=200)
+    false_solved, unconfirmed = 0, 0
+    for seed in range(12):
+        status, _, final, _ = run_planar(task, config=ClosedLoopConfig(confirm_s=0.0, **fast), seed=seed,
+                                         noise_m=0.0003, max_sim_s=60.0)
+        false_solved += status.mode == "solved" and not Goals(task).is_terminal(final)
+        status, _, final, _ = run_planar(task, config=ClosedLoopConfig(**fast), seed=seed, noise_m=0.0003,
+                                         max_sim_s=60.0)
+        assert status.mode == "solved", status.reason
+        assert Goals(task).is_terminal(final), f"seed {seed}: solved in the observation only"
+        unconfirmed += status.unconfirmed
+    assert false_solved >= 1  # without confirming, a single frame ends some runs too early
+    assert unconfirmed >= 1  # the mechanism did act
+
+
+def test_a_cube_rolled_onto_a_side_or_upside_down_is_listed_as_not_flat():
+    from rearrange_drake.robot.execution import add_heights_tilts
+
+    # a cube on a side has tilt 0 and (with the 0.1 mm collision trim) its frame 0.05 mm higher:
+    # only the roll tells it apart
+    rows = [{"id": 0}, {"id": 1}, {"id": 2}, {"id": 3}]
+    ht = np.array([[0.01265, 0.0, 0.0], [0.0127, 0.0, 90.0], [0.01265, 0.0, 180.0], [0.01265, 0.4, 0.4]])
+    assert add_heights_tilts(rows, ht) == [1, 2]
+    assert [r["roll_deg"] for r in rows] == [0.0, 90.0, 180.0, 0.4]
+
+
 def test_replan_settings_are_checked():
     with pytest.raises(ValueError, match="deviation"):
         ReplanSettings(deviation=-1.0)

@@ -135,20 +135,23 @@ def test_hil_closes_the_loop_and_solves_over_lcm(hardware_sim, tmp_path):
     finally:
         listener.close()
     _stop(proc)
-    # Solved in about 8 s and 4 pushes in most runs (10 of 10 alone, benchmarks/hil.md), but a
-    # block is sometimes tipped and then unseen (exit 1): seen under load and once in the full
-    # suite, not yet explained. So the test asserts that the loop closes, and that a solved run
-    # is solved in the simulator's ground truth.
-    assert run.returncode in (0, 1), run.stdout + run.stderr
+    # Solved in about 8 s of simulated time and 4 pushes, also with the processes starved of CPU
+    # (benchmarks/hil.md): the run never sends its commands faster than real time, so a stall
+    # (a starved process, the planner planning) no longer sends the arm a burst that tips a block.
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert run.stdout.startswith("solved:")
     log = json.loads((tmp_path / "run.json").read_text())
     assert log["hardware"]["stop_reason"] == "" and log["hardware"]["guard"]["refused"] == 0
     assert log["pushes_done"] >= 1 and log["final_source"] == "estimate"
+    # the commands never ran ahead of real time by more than the pacer's lag allowance (0.01 s;
+    # catching up after stalls, the run sent 0.3-4.5 s of motion at once under load)
+    assert log["hardware"]["commands_max_catch_up_s"] <= 0.05
     truth = json.loads(sim_out.read_text())
     initial = {0: (40.0, 0.0), 1: (-40.0, 10.0)}  # tiny-2, seed 0
     moved = [np.hypot(b["pose"][0] - initial[b["id"]][0], b["pose"][1] - initial[b["id"]][1]) for b in truth["blocks"]]
     assert max(moved) > 10.0  # the simulated arm pushed a block, driven over LCM
-    if run.returncode == 0:
-        assert run.stdout.startswith("solved:") and truth["objects_at_goal"] == 2
+    # solved in the simulator's ground truth, every block upright (none tipped onto a side or its top)
+    assert truth["objects_at_goal"] == 2 and truth["blocks_not_upright"] == []
     # the arm was driven over LCM without a jump: no joint faster than its velocity limit
     assert len(listener.commands) > 200
     assert np.all(_max_joint_step(listener.commands) <= np.array(VELOCITY_LIMITS_RAD_PER_S) * PERIOD_S + 1e-9)
@@ -177,11 +180,13 @@ def test_hil_holds_while_status_is_lost_then_resumes(hardware_sim, tmp_path):
     proc, sim_out = hardware_sim(2, "--drop-status", "1.0:1.0")
     listener = Listener(_url(2))
     try:
-        run = _run(2, "--out", str(tmp_path / "run.json"))
+        # the drop is 1 s of the simulator's time: on a loaded machine it runs slower than real
+        # time, so the refusal timeout (3 s by default, its own test below) gets room here
+        run = _run(2, "--out", str(tmp_path / "run.json"), "--status-timeout-s", "10")
     finally:
         listener.close()
     _stop(proc)
-    assert run.returncode in (0, 1), run.stdout + run.stderr  # (see the test above)
+    assert run.returncode in (0, 1), run.stdout + run.stderr  # (this test is about the hold)
     log = json.loads((tmp_path / "run.json").read_text())
     assert log["hardware"]["stop_reason"] == "" and log["hardware"]["guard"]["holds"] >= 1
     assert log["pushes_done"] >= 2  # the loop went on after the loss

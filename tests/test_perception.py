@@ -213,6 +213,20 @@ def test_duplicate_ids_are_all_rejected(rng):
     assert est.rejected["duplicate"] == 2
 
 
+
+def test_an_implausible_copy_of_an_id_does_not_hide_its_plausible_tag():
+    """A cube's side tag seen obliquely next to its face-down tag is not a square on the tag plane:
+    it is rejected as implausible and the real tag is used (before, both were duplicates)."""
+    v = view(UNDER)
+    blocks = [(0, -0.1, 0.0, 0.2), (1, 0.0, 0.0, 0.3), (99, 0.1, -0.05, -0.6)]  # 99: a stretched tag 1
+    img = render_tags(UNDER, blocks, face="bottom", plane_z_m=0.0, block_size_m=L,
+                      textures={99: _malformed_texture(1, "stretched")})
+    frame = estimate_frame({"under": img}, {"under": v}, tag_side_m=TAG, block_ids=range(3))
+    assert sorted(o.status for o in frame.observations if o.tag_id == 1) == ["implausible", "used"]
+    assert set(frame.poses) == {0, 1} and frame.rejected["duplicate"] == 0 and frame.rejected["implausible"] == 1
+    x, y, yaw = frame.poses[1]
+    assert math.hypot(x, y) < 1e-3 and yaw == pytest.approx(0.3, abs=0.02)
+
 def _malformed_texture(tag_id, kind, n=400):
     face = np.full((n, n), 255, np.uint8)
     marker = cv2.aruco.generateImageMarker(DICT, tag_id, 320)

@@ -73,3 +73,44 @@ def test_ground_truth_estimator_in_the_station(tmp_path):
     np.testing.assert_allclose(first.poses[:, :2], truth[:, :2])
     np.testing.assert_allclose(first.poses[:, 2], (truth[:, 2] + math.pi) % (2 * math.pi) - math.pi, atol=1e-12)
     assert first.seen_now.all()
+
+
+@pytest.mark.parametrize("camera", ["under_table", "overhead"])
+def test_cube_rolled_onto_a_side_in_a_packed_cluster_is_seen(tmp_path, camera):
+    """Sorting-32 seed 3 lost a block that had rolled onto a side face (true height 12.7 mm = half
+    the side, against 12.65 mm, half the trimmed collision height, for a block on its bottom face;
+    "tilt" 0) in a packed cluster: a cube's sides carry its tag, so all four of a 2 x 2 cluster are
+    seen, whichever face is down: bottom, -y side (rolled about x), -x side (about y), top."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from rearrange_drake.robot.block_models import RATTLE_ASYMMETRY_M
+
+    side = 0.0254
+    config = under_table_camera() if camera == "under_table" else overhead_camera()
+    diagram = _station(tmp_path, estimator="apriltag", cameras={camera: config})
+    ctx = diagram.CreateDefaultContext()
+    plant = diagram.GetSubsystemByName("plant")
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    yaw, c, d = 0.33, np.array([0.083, -0.0625]), side + 5e-5  # touching, at the green goal
+    u, w = np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
+    flat_z, side_z = (side - RATTLE_ASYMMETRY_M) / 2, side / 2
+    # (rotation after the yaw, height, image-right axis of the face seen from below, from above)
+    rolls = [(RotationMatrix(), flat_z, (1, 0, 0), (1, 0, 0)),
+             (RotationMatrix.MakeXRotation(math.pi / 2), side_z, (1, 0, 0), (1, 0, 0)),
+             (RotationMatrix.MakeYRotation(-math.pi / 2), side_z, (0, 0, -1), (0, 0, 1)),
+             (RotationMatrix.MakeXRotation(math.pi), flat_z, (1, 0, 0), (1, 0, 0))]
+    expected = {}
+    for k, (R0, z, right_below, right_above) in enumerate(rolls):
+        xy = c + (k % 2 - 0.5) * d * u + (k // 2 - 0.5) * d * w
+        R = RotationMatrix.MakeZRotation(yaw).multiply(R0)
+        plant.SetFreeBodyPose(pctx, plant.GetBodyByName(f"block_{k}"), RigidTransform(R, [xy[0], xy[1], z]))
+        right = R.matrix() @ np.array(right_below if camera == "under_table" else right_above, float)
+        expected[k] = (xy[0], xy[1], math.atan2(right[1], right[0]))
+    image = diagram.GetOutputPort(f"{camera}.rgb_image").Eval(ctx).data
+    frame = diagram.GetSubsystemByName("pose_estimator").estimate_images({camera: image})
+    assert sorted(frame.poses) == [0, 1, 2, 3], frame.rejected
+    assert sum(frame.rejected.values()) == 0
+    for k, (x, y, th) in expected.items():
+        px, py, pth = frame.poses[k]
+        assert math.hypot(px - x, py - y) < 1.0e-3, k
+        assert abs((pth - th + math.pi) % (2 * math.pi) - math.pi) < math.radians(2.0), k

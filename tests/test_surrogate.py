@@ -239,3 +239,36 @@ def test_engine_registry_names_the_command_line_choices():
     plan = build_parser()._subparsers._group_actions[0].choices["plan"]
     engine = next(a for a in plan._actions if a.dest == "engine")
     assert tuple(engine.choices) == tuple(ENGINES)
+
+
+def test_the_contact_grid_of_many_blocks_gives_exactly_the_all_pairs_result(packed):
+    # Singulate-33's packed scene alone (every contact pair checked) and with free blocks far
+    # away added, enough to switch on the grid of contact candidates (kernels.GRID_MIN_BLOCKS):
+    # every push must give bit-identical poses, travel, cost and status
+    from rearrange_drake.core.surrogate.kernels import GRID_MIN_BLOCKS
+
+    task, _, pushes = packed
+    x33 = np.asarray(task.initial_state)
+    x33 = np.column_stack([x33[:, :2], np.degrees(x33[:, 2])])  # the problem files' angles are degrees
+    far = [[60.0 + 6.0 * (k % 5), 60.0 + 6.0 * (k // 5), 0.1 * k] for k in range(GRID_MIN_BLOCKS - 33 + 8)]
+    goal = [{"blocks": {"class": "a"}, "type": "euclidean", "points": [[15, 15, 0]], "weights": [1, 1, 0],
+             "tolerance": 1}]
+    small = make_problem([{"name": "a", "count": 33}], goal, initial={"poses": x33.tolist()}, workspace=(200, 200))
+    big = make_problem([{"name": "a", "count": 33}, {"name": "free", "count": len(far)}], goal,
+                       initial={"poses": x33.tolist() + far}, workspace=(200, 200))
+    es = QuasiStaticEngine(small.make_task(0), block_region="workspace")
+    eb = QuasiStaticEngine(big.make_task(0), block_region="workspace")
+    x33 = np.asarray(es.task.initial_state)
+    xb = np.asarray(eb.task.initial_state)
+    assert np.array_equal(xb[:33], x33)
+    assert len(xb) >= GRID_MIN_BLOCKS > len(x33)
+    moved = 0
+    for p in pushes:
+        for greedy in (True, False):
+            rs = es.push(x33, p.start[:2], p.direction, 12.0, greedy=greedy)
+            rb = eb.push(xb, p.start[:2], p.direction, 12.0, greedy=greedy)
+            assert (rs.status, rs.distance, rs.cost) == (rb.status, rb.distance, rb.cost)
+            assert np.array_equal(rs.state, rb.state[:33])
+            assert np.array_equal(rb.state[33:], xb[33:])
+            moved += int(np.any(rs.state != x33))
+    assert moved >= 60  # the pushes did move blocks (chains through the packed cluster)

@@ -58,6 +58,9 @@ def _faults(args):
     return out
 
 
+NOT_UPRIGHT_ROLL_DEG = 10.0  # a block whose own z axis is further than this from world z
+
+
 def cmd_hardware_sim(args) -> int:
     from pydrake.lcm import DrakeLcm
     from pydrake.systems.analysis import Simulator
@@ -115,14 +118,17 @@ def cmd_hardware_sim(args) -> int:
     state = spec.to_problem(poses.reshape(-1, 3))
     rows = block_goal_errors(spec.task, state, spec.meters_per_unit)
     not_flat = add_heights_tilts(rows, block_heights_tilts(diagram, context))
+    # a cube rolled onto a side or its top lies flat with no tilt, but its bottom tag is not seen
+    not_upright = [r["id"] for r in rows if r.get("roll_deg", 0.0) > NOT_UPRIGHT_ROLL_DEG]
     at_goal = sum(1 for r in rows if r["at_goal"])
     status = diagram.GetSubsystemByName("iiwa_status_publisher").link
     info(f"stopped at sim {t:.1f} s after {wall:.1f} s ({t / max(wall, 1e-9):.2f}x real time); "
-         f"{at_goal}/{len(rows)} blocks at goal; IIWA_STATUS sent {status.sent}, dropped {status.dropped}")
+         f"{at_goal}/{len(rows)} blocks at goal, {len(not_upright)} not upright; IIWA_STATUS sent {status.sent}, dropped {status.dropped}")
     if args.out is not None:
         write_json_atomic({"format": "rearrange-hardware-sim", "version": 1, "problem": spec.problem.name,
                            "seed": scenario.seed, "sim_time_s": round(t, 3), "wall_time_s": round(wall, 3),
                            "objects_at_goal": at_goal, "blocks": rows, "blocks_not_flat": not_flat,
+                           "blocks_not_upright": not_upright,
                            "status_sent": status.sent, "status_dropped": status.dropped}, args.out)
     return 0
 

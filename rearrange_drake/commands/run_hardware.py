@@ -2,7 +2,9 @@
 
 The same diagram as in simulation (planner, PushController, AprilTag estimator), with the LCM
 station, the hardware cameras and the CommandGuard
-(:mod:`rearrange_drake.robot.hardware.command_guard`), simulated in real time. Before anything
+(:mod:`rearrange_drake.robot.hardware.command_guard`), simulated in real time and never faster
+(after a stall, e.g. the process starved of CPU, it resumes where it was rather than catching
+up, which would send the arm the lost time's motion in a burst). Before anything
 is built to move, the first ``IIWA_STATUS`` must arrive within ``--status-timeout-s`` (else exit 2:
 the run cannot start, like a camera that cannot be opened). ``--dry-run`` builds no command
 publisher at all: it plans the next push, checks its whole arm motion against the limits, prints
@@ -112,7 +114,7 @@ def execute_hardware(args, scenario, spec, header: dict):
     info(f"IIWA_STATUS on {url} after {waited:.2f} s")
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
-    simulator.set_target_realtime_rate(1.0)
+    simulator.set_target_realtime_rate(1.0)  # (the run itself is paced by RunOnHardware: no catching up)
 
     if args.dry_run:
         timeout = scenario.closed_loop.first_estimate_timeout_s + (scenario.closed_loop.first_plan_time_s or 60.0) + 5
@@ -175,9 +177,10 @@ def execute_hardware(args, scenario, spec, header: dict):
     finally:
         progress.close()
     log = run_report(spec, run.outcome, header=header)
+    publisher = diagram.GetSubsystemByName("station").GetSubsystemByName("iiwa_command_publisher")
     log["hardware"] = dict(header["hardware"], stop_reason=run.stop_reason, guard=_guard_json(run.guard),
-                           commands_sent=diagram.GetSubsystemByName("station").GetSubsystemByName(
-                               "iiwa_command_publisher").published)
+                           pacing=run.pacing, commands_sent=publisher.published,
+                           commands_max_catch_up_s=round(publisher.max_catch_up_s, 4))
     if args.out is not None:
         write_json_atomic(log, args.out)
     if run.stop_reason and not run.outcome.interrupted:

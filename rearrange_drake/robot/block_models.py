@@ -2,10 +2,12 @@
 
 Each block ``k`` becomes model ``block_k`` with one body ``block_k`` (frame at the cube's
 centre), a compliant-hydroelastic box collision, and a textured OBJ visual: the top and bottom
-faces carry tag ``k`` (orientation as documented in :mod:`rearrange_drake.robot.tags`), the four sides
-the class colour. Files are written under a cache folder (never into the package), in a
-sub-folder named by a hash of everything that goes into them, so runs with different physics or
-problems never overwrite each other and a second run reuses the files.
+faces carry tag ``k`` (orientation as documented in :mod:`rearrange_drake.robot.tags`); on a cube
+the four sides carry it too, inside a thin frame of the class colour (a cube that rolled onto a
+side stays visible to the cameras), otherwise the sides are the class colour. Files are written
+under a cache folder (never into the package), in a sub-folder named by a hash of everything
+that goes into them, so runs with different physics or problems never overwrite each other and
+a second run reuses the files.
 
 :func:`AddBlock` puts the same model into a MultibodyPlant through the plant API rather than
 the Parser: in Drake 1.51 merely constructing a ``Parser`` raises when
@@ -25,10 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from ..core.files import write_bytes_atomic
-from .tags import check_tag_id, tag_image
+from .tags import SIDE_FACE_AXES, check_tag_id, tag_image
 
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 TEXTURE_PIXELS = 200  # per face side: a multiple of 10, so the tag's black square is exactly 80 %
+SIDE_FRAME_FRACTION = 0.03
+"""Width of the class-colour frame round a side face's tag, as a fraction of the face side (the
+rest of the tag's white margin, 7 %, stays white: the detector needs it)."""
 RATTLE_ASYMMETRY_M = 1e-4
 """Default ``collision_height_trim_m``: Drake issue #22213 reports that a perfect hydroelastic cube
 resting on a plane can rattle and that shortening one side by 1e-4 m removes it."""
@@ -70,15 +75,24 @@ def default_cache_dir() -> Path:
     return Path(base) / "rearrange_drake"
 
 
+def _is_cube(spec: BlockSpec) -> bool:
+    return max(spec.size_m) - min(spec.size_m) <= 1e-9 * max(spec.size_m)
+
+
 def _atlas_png(spec: BlockSpec) -> bytes:
-    """Texture atlas (RGB PNG, 2P x P): left half the top tag, right half the class colour."""
+    """Texture atlas (RGB PNG, 2P x P): left half the top tag; right half the side faces' texture,
+    on a cube the tag in a class-colour frame (``SIDE_FRAME_FRACTION``), else the class colour."""
     import cv2
 
     p = TEXTURE_PIXELS
     tag = tag_image(spec.block_id, p)
+    colour = np.round(np.asarray(spec.color_rgb) * 255).astype(np.uint8)
     atlas = np.empty((p, 2 * p, 3), dtype=np.uint8)
     atlas[:, :p, :] = tag[:, :, None]
-    atlas[:, p:, :] = np.round(np.asarray(spec.color_rgb) * 255).astype(np.uint8)
+    atlas[:, p:, :] = colour
+    if _is_cube(spec):
+        f = int(round(SIDE_FRAME_FRACTION * p))
+        atlas[f:p - f, p + f:2 * p - f, :] = tag[f:p - f, f:p - f, None]
     ok, buf = cv2.imencode(".png", atlas[:, :, ::-1])  # OpenCV writes BGR
     if not ok:
         raise RuntimeError("PNG encoding failed")
@@ -86,34 +100,43 @@ def _atlas_png(spec: BlockSpec) -> bytes:
 
 
 def _obj_text(spec: BlockSpec, mtl_name: str) -> str:
-    """A cube OBJ with UVs: top face tag (right = +x, up = +y), bottom tag (right = +x, up = -y)."""
-    sx, sy, sz = (s / 2 for s in spec.size_m)
-    eps = 0.5 / (2 * TEXTURE_PIXELS)  # keep the tag faces off the atlas's colour half
+    """A cuboid OBJ with UVs: top face tag (right = +x, up = +y), bottom tag (right = +x, up = -y);
+    on a cube the side tags as ``tags.SIDE_FACE_AXES`` says, otherwise plain colour sides."""
+    half = np.array(spec.size_m, dtype=float) / 2
+    sx, sy, sz = half
+    eps = 0.5 / (2 * TEXTURE_PIXELS)  # keep each face's texture inside its half of the atlas
     lines = [f"mtllib {mtl_name}", "usemtl block"]
     verts: list[tuple[float, float, float]] = []
     uvs: list[tuple[float, float]] = []
     faces: list[tuple[int, int]] = []  # (first vertex index, normal index)
     normals = [(0, 0, 1), (0, 0, -1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0)]
+    side_tags = _is_cube(spec)
 
-    def tag_uv(x: float, y: float, up_sign: float) -> tuple[float, float]:
-        u = (x / (2 * sx) + 0.5) * (0.5 - 2 * eps) + eps
-        v = up_sign * y / (2 * sy) + 0.5
-        return (u, v)
+    def face_uv(p, right, up, atlas_half: int) -> tuple[float, float]:
+        """UV of corner ``p`` on a face textured with image right / up along block axes ``right`` / ``up``."""
+        a = float(np.dot(p, right)) / (2 * float(np.dot(half, np.abs(right))))
+        b = float(np.dot(p, up)) / (2 * float(np.dot(half, np.abs(up))))
+        return ((a + 0.5) * (0.5 - 2 * eps) + eps + 0.5 * atlas_half, b + 0.5)
 
-    # faces as counter-clockwise (seen from outside) quads
+    # faces as counter-clockwise (seen from outside) quads, with (image right, image up) axes
     quads = [
-        ([(-sx, -sy, sz), (sx, -sy, sz), (sx, sy, sz), (-sx, sy, sz)], 0, +1.0),  # top
-        ([(-sx, sy, -sz), (sx, sy, -sz), (sx, -sy, -sz), (-sx, -sy, -sz)], 1, -1.0),  # bottom
-        ([(sx, -sy, -sz), (sx, sy, -sz), (sx, sy, sz), (sx, -sy, sz)], 2, None),
-        ([(-sx, sy, -sz), (-sx, -sy, -sz), (-sx, -sy, sz), (-sx, sy, sz)], 3, None),
-        ([(sx, sy, -sz), (-sx, sy, -sz), (-sx, sy, sz), (sx, sy, sz)], 4, None),
-        ([(-sx, -sy, -sz), (sx, -sy, -sz), (sx, -sy, sz), (-sx, -sy, sz)], 5, None),
+        ([(-sx, -sy, sz), (sx, -sy, sz), (sx, sy, sz), (-sx, sy, sz)], 0, ((1, 0, 0), (0, 1, 0))),  # top
+        ([(-sx, sy, -sz), (sx, sy, -sz), (sx, -sy, -sz), (-sx, -sy, -sz)], 1, ((1, 0, 0), (0, -1, 0))),  # bottom
+        ([(sx, -sy, -sz), (sx, sy, -sz), (sx, sy, sz), (sx, -sy, sz)], 2, SIDE_FACE_AXES["+x"]),
+        ([(-sx, sy, -sz), (-sx, -sy, -sz), (-sx, -sy, sz), (-sx, sy, sz)], 3, SIDE_FACE_AXES["-x"]),
+        ([(sx, sy, -sz), (-sx, sy, -sz), (-sx, sy, sz), (sx, sy, sz)], 4, SIDE_FACE_AXES["+y"]),
+        ([(-sx, -sy, -sz), (sx, -sy, -sz), (sx, -sy, sz), (-sx, -sy, sz)], 5, SIDE_FACE_AXES["-y"]),
     ]
-    for corners, normal, up in quads:
+    for corners, normal, (right, up) in quads:
         faces.append((len(verts), normal))
         for x, y, z in corners:
             verts.append((x, y, z))
-            uvs.append(tag_uv(x, y, up) if up is not None else (0.75, 0.5))
+            if normal < 2:
+                uvs.append(face_uv((x, y, z), right, up, 0))
+            elif side_tags:
+                uvs.append(face_uv((x, y, z), right, up, 1))
+            else:
+                uvs.append((0.75, 0.5))
     lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in verts]
     lines += [f"vt {u:.9g} {v:.9g}" for u, v in uvs]
     lines += [f"vn {a} {b} {c}" for a, b, c in normals]
@@ -266,5 +289,6 @@ def AddBlock(plant, spec: BlockSpec, cache_dir: str | os.PathLike | None = None)
     return body
 
 
-__all__ = ["AddBlock", "BlockSpec", "COLLISION_SHAPES", "block_proximity_properties", "GENERATOR_VERSION", "RATTLE_ASYMMETRY_M", "TEXTURE_PIXELS",
+__all__ = ["AddBlock", "BlockSpec", "COLLISION_SHAPES", "block_proximity_properties", "GENERATOR_VERSION", "RATTLE_ASYMMETRY_M",
+           "SIDE_FRAME_FRACTION", "TEXTURE_PIXELS",
            "default_cache_dir", "write_block_model", "write_block_models"]

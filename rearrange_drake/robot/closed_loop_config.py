@@ -50,6 +50,11 @@ class ClosedLoopConfig:
 
     - ``settle_s``: after a push ends, wait for an estimate at least this much newer before
       deciding (the blocks come to rest, the cameras see them).
+    - ``confirm_s``: an observation that is TERMINAL is confirmed by averaging the estimates of
+      the next ``confirm_s`` seconds (the blocks at rest): the run is solved only if the average
+      is TERMINAL too, else the loop goes on from the average (0: one observation decides). A
+      block a fraction of a millimetre outside its tolerance is otherwise seen inside it by one
+      noisy frame in a few (``benchmarks/closed_loop.md``).
     - ``max_pushes``, ``max_sim_time_s`` (simulated or robot seconds; the paper capped its real
       runs at 30 minutes): the run ends, not solved, past either.
     - ``first_estimate_timeout_s``: a block never seen by then fails the run, naming it.
@@ -73,6 +78,7 @@ class ClosedLoopConfig:
     replan_shorten_time_s: float = 1.0
     prepush_clearance_m: Optional[float] = None
     settle_s: float = 0.2
+    confirm_s: float = 1.0
     max_pushes: int = 2000
     max_sim_time_s: float = 1800.0
     first_estimate_timeout_s: float = 5.0
@@ -107,6 +113,7 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("replan_shorten_time_s")
     nonneg("prepush_clearance_m", allow_none=True)
     nonneg("settle_s")
+    nonneg("confirm_s")
     nonneg("max_sim_time_s", positive=True)
     nonneg("first_estimate_timeout_s")
     nonneg("max_unseen_s", positive=True)

@@ -25,8 +25,9 @@ from .systems.push_loop import LoopState, PlannerStatus, PushRecord
 
 NOT_FLAT_TILT_DEG = 5.0
 NOT_FLAT_HEIGHT_M = 0.005
-"""A block whose final tilt or height (off the blocks' median) exceeds these is listed in
-the run log's ``blocks_not_flat`` (tipped, or resting on another block)."""
+"""A block whose final tilt, roll or height (off the blocks' median) exceeds these is listed
+in the run log's ``blocks_not_flat`` (tipped, rolled onto a side or upside down, or resting on
+another block)."""
 
 
 @dataclass
@@ -41,7 +42,7 @@ class RunOutcome:
     sim_time_s: float
     wall_time_s: float
     interrupted: bool = False
-    final_heights_tilts: np.ndarray | None = None  # (n, 2): height (m) and tilt (deg) of each block; simulation only
+    final_heights_tilts: np.ndarray | None = None  # (n, 3): height (m), tilt and roll (deg) of each block; simulation only
 
 
 def SimulateRearrangement(diagram, simulator, *, max_sim_s: float | None = None,
@@ -135,7 +136,7 @@ def block_goal_errors(task, state: np.ndarray, meters_per_unit: float) -> list[d
 
 
 def block_heights_tilts(diagram, context) -> np.ndarray | None:
-    """(n, 2) true height (m) and tilt (deg) of each block from the diagram's ``station``
+    """(n, 3) true height (m), tilt and roll (deg) of each block from the diagram's ``station``
     (:meth:`BlockPoses.heights_and_tilts`), or None when it has no simulated plant."""
     if not diagram.HasSubsystemNamed("station"):
         return None
@@ -147,15 +148,21 @@ def block_heights_tilts(diagram, context) -> np.ndarray | None:
 
 
 def add_heights_tilts(rows: list[dict], heights_tilts: np.ndarray) -> list[int]:
-    """Add ``height_m`` and ``tilt_deg`` to each of ``rows`` (:func:`block_goal_errors`);
-    returns the ids of the blocks not lying flat (tilted more than NOT_FLAT_TILT_DEG, or more
-    than NOT_FLAT_HEIGHT_M off the blocks' median height)."""
-    z = np.median(heights_tilts[:, 0])
+    """Add ``height_m``, ``tilt_deg`` and (given a third column) ``roll_deg`` to each of ``rows``
+    (:func:`block_goal_errors`); returns the ids of the blocks not lying flat on their bottom
+    face: tilted more than NOT_FLAT_TILT_DEG, more than NOT_FLAT_HEIGHT_M off the blocks'
+    median height, or rolled more than NOT_FLAT_TILT_DEG (onto a side, or upside down)."""
+    ht = np.asarray(heights_tilts, dtype=float)
+    z = np.median(ht[:, 0])
     not_flat = []
-    for row, (h, tilt) in zip(rows, heights_tilts):
+    for row, v in zip(rows, ht):
+        h, tilt = v[0], v[1]
+        roll = v[2] if len(v) > 2 else 0.0
         row["height_m"] = _num(h, 5)
         row["tilt_deg"] = _num(tilt, 2)
-        if tilt > NOT_FLAT_TILT_DEG or abs(h - z) > NOT_FLAT_HEIGHT_M:
+        if len(v) > 2:
+            row["roll_deg"] = _num(roll, 1)
+        if tilt > NOT_FLAT_TILT_DEG or abs(h - z) > NOT_FLAT_HEIGHT_M or roll > NOT_FLAT_TILT_DEG:
             not_flat.append(row["id"])
     return not_flat
 
@@ -172,7 +179,7 @@ def run_report(spec, outcome: RunOutcome, *, header: dict) -> dict:
         "reason": st.reason if not outcome.interrupted else "interrupted", "objects_at_goal": st.objects_at_goal,
         "num_objects": st.num_objects, "pushes_sent": st.pushes_sent, "pushes_done": st.pushes_done,
         "pushes_aborted": st.pushes_aborted, "replans": st.replans, "repairs": st.repairs,
-        "sim_time_s": _num(outcome.sim_time_s, 3), "wall_time_s": _num(outcome.wall_time_s, 3),
+        "unconfirmed": st.unconfirmed, "sim_time_s": _num(outcome.sim_time_s, 3), "wall_time_s": _num(outcome.wall_time_s, 3),
         "real_time_rate": _num(outcome.sim_time_s / max(outcome.wall_time_s, 1e-9), 4),
         "units": {"length": spec.problem.units.length, "meters_per_unit": spec.meters_per_unit, "angle": "rad"},
         "pushes": [push_record_json(r) for r in loop.records],

@@ -10,6 +10,11 @@ Convention (shared by the block models and the pose estimator):
 - **Bottom face** (-z of the block), seen from below (e.g. a camera under a transparent table):
   image right = block +x, image up = block -y, so the tag reads normally (not mirrored) from
   below too.
+- **Side faces** of a cube (normal +x, -x, +y, -y) carry the same tag, so a cube that rolled onto
+  a side still shows a tag to the camera under the table (and to one above). Seen from outside
+  each face, image right / image up are the block axes ``SIDE_FACE_AXES[face]``: chosen so that
+  the face lying down reads like a bottom face (image right = world +x, image up = world -y at
+  zero yaw) and, for a roll about the block's x axis, the estimated yaw is the block's yaw.
 
 A detector that returns the tag's corners in the image order top-left, top-right,
 bottom-right, bottom-left (OpenCV's order) therefore sees, on the top face, corners at
@@ -24,6 +29,13 @@ import numpy as np
 TAG_FAMILY = "tag36h11"
 TAG_FRACTION = 0.8
 NUM_TAG_IDS = 587
+SIDE_FACE_AXES = {
+    "+x": ((0, 0, 1), (0, -1, 0)),
+    "-x": ((0, 0, -1), (0, -1, 0)),
+    "+y": ((1, 0, 0), (0, 0, -1)),
+    "-y": ((1, 0, 0), (0, 0, 1)),
+}
+"""Side face (outward normal) -> (image right, image up) as block-frame unit axes, seen from outside."""
 _MARKER_CELLS = 8  # tag36h11 as OpenCV draws it: 6 x 6 data cells + a one-cell black border
 
 

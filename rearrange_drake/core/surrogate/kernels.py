@@ -22,7 +22,10 @@ projected out, Gauss-Seidel fashion, over a few iterations:
 
 Stretches of the push in which nothing moves are skipped analytically (the pusher
 jumps to the next possible contact). The cost to goal is tracked along the push by
-re-evaluating only the goal groups whose blocks moved.
+re-evaluating only the goal groups whose blocks moved. With many blocks
+(``GRID_MIN_BLOCKS``) contact candidates come from a uniform grid of the start poses plus
+the blocks touched so far, in id order, so the result is bit-identical to checking every
+pair (``benchmarks/rollout_speed.md``).
 """
 
 from __future__ import annotations
@@ -320,6 +323,68 @@ def _activate(j, pose, cs, prev, pcs, is_active, active, n_active):
     return n_active + 1
 
 
+GRID_MIN_BLOCKS = 48  # from this many blocks on, contact candidates come from a uniform grid
+
+
+@njit(cache=True)
+def _grid_build(pose, n, cell, cells_x, cells_y, x0, y0, cell_start, cell_items):
+    """Counting sort of the blocks by grid cell of their centres (``cell_start``: ptr array,
+    ``cell_items``: block ids by cell, ascending within a cell)."""
+    cell_start[:] = 0
+    for j in range(n):
+        cx = min(cells_x - 1, max(0, int((pose[j, 0] - x0) / cell)))
+        cy = min(cells_y - 1, max(0, int((pose[j, 1] - y0) / cell)))
+        cell_start[cy * cells_x + cx + 1] += 1
+    for c in range(cells_x * cells_y):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    for j in range(n):
+        cx = min(cells_x - 1, max(0, int((pose[j, 0] - x0) / cell)))
+        cy = min(cells_y - 1, max(0, int((pose[j, 1] - y0) / cell)))
+        c = cy * cells_x + cx
+        cell_items[fill[c]] = j
+        fill[c] += 1
+
+
+@njit(cache=True)
+def _gather(pose, x, y, r, grid_geom, cell_start, cell_items, touched, tlist, nt, cand):
+    """Ids, ascending, of every block whose centre may lie within ``r`` of (x, y): the untouched
+    blocks (still at the poses the grid was built from) in the cells the disc overlaps, and the
+    touched blocks (``tlist[:nt]``: blocks that may have moved since) within ``r`` now. Returns
+    how many."""
+    cell, x0, y0 = grid_geom[0], grid_geom[1], grid_geom[2]
+    cells_x, cells_y = int(grid_geom[3]), int(grid_geom[4])
+    m = 0
+    ax = min(cells_x - 1, max(0, int((x - r - x0) / cell)))
+    bx = min(cells_x - 1, max(0, int((x + r - x0) / cell)))
+    ay = min(cells_y - 1, max(0, int((y - r - y0) / cell)))
+    by = min(cells_y - 1, max(0, int((y + r - y0) / cell)))
+    for cy in range(ay, by + 1):
+        for cx in range(ax, bx + 1):
+            c = cy * cells_x + cx
+            for q in range(cell_start[c], cell_start[c + 1]):
+                j = cell_items[q]
+                if not touched[j]:
+                    cand[m] = j
+                    m += 1
+    for q in range(nt):
+        j = tlist[q]
+        dx = pose[j, 0] - x
+        dy = pose[j, 1] - y
+        if dx * dx + dy * dy <= r * r:
+            cand[m] = j
+            m += 1
+    # insertion sort: the lists are short, and contacts must be resolved in id order
+    for i in range(1, m):
+        v = cand[i]
+        k = i - 1
+        while k >= 0 and cand[k] > v:
+            cand[k + 1] = cand[k]
+            k -= 1
+        cand[k + 1] = v
+    return m
+
+
 @njit(cache=True)
 def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, phl,
                  bounds, step, iterations, mu_pusher, mu_block, greedy, track_cost,
@@ -403,6 +468,44 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
     active = np.empty(n, dtype=np.int64)
     is_active = np.zeros(n, dtype=np.bool_)
     n_active = 0
+    # contact candidates: every block, or (many blocks) those near the query point from a grid
+    # of the start poses plus the blocks touched since (the only ones that may have moved)
+    cand = np.arange(n)
+    use_grid = n >= GRID_MIN_BLOCKS
+    touched = np.zeros(n, dtype=np.bool_)
+    tlist = np.empty(n, dtype=np.int64)
+    nt = 0
+    rmax = 0.0
+    for j in range(n):
+        rmax = max(rmax, rad[j])
+    slack = step + 1e-9  # a block moves this far during one pass before its candidates are gathered again
+    grid_geom = np.empty(5)
+    anchor_x = 0.0
+    anchor_y = 0.0
+    cell_start = np.zeros(1, dtype=np.int64)
+    cell_items = np.empty(0, dtype=np.int64)
+    if use_grid:
+        gx0 = pose[0, 0]
+        gx1 = pose[0, 0]
+        gy0 = pose[0, 1]
+        gy1 = pose[0, 1]
+        for j in range(n):
+            gx0 = min(gx0, pose[j, 0])
+            gx1 = max(gx1, pose[j, 0])
+            gy0 = min(gy0, pose[j, 1])
+            gy1 = max(gy1, pose[j, 1])
+        cell = 2.0 * rmax
+        cells_x = min(256, int((gx1 - gx0) / cell) + 1)
+        cells_y = min(256, int((gy1 - gy0) / cell) + 1)
+        cell = max(cell, (gx1 - gx0) / cells_x * (1.0 + 1e-9), (gy1 - gy0) / cells_y * (1.0 + 1e-9))
+        grid_geom[0] = cell
+        grid_geom[1] = gx0
+        grid_geom[2] = gy0
+        grid_geom[3] = cells_x
+        grid_geom[4] = cells_y
+        cell_start = np.zeros(cells_x * cells_y + 1, dtype=np.int64)
+        cell_items = np.empty(n, dtype=np.int64)
+        _grid_build(pose, n, cell, cells_x, cells_y, gx0, gy0, cell_start, cell_items)
     travelled = 0.0
     ppx = sx
     ppy = sy
@@ -431,7 +534,11 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
         for it in range(iterations):
             worst = 0.0
             # pusher against every block
-            for j in range(n):
+            m = n
+            if use_grid:
+                m = _gather(pose, ppx, ppy, prad + rmax, grid_geom, cell_start, cell_items, touched, tlist, nt, cand)
+            for q in range(m):
+                j = cand[q]
                 ddx = pose[j, 0] - ppx
                 ddy = pose[j, 1] - ppy
                 if ddx * ddx + ddy * ddy >= (prad + rad[j]) ** 2:
@@ -443,13 +550,26 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                 worst = max(worst, d)
                 if not is_active[j]:
                     n_active = _activate(j, pose, cs, prev, pcs, is_active, active, n_active)
+                    if not touched[j]:
+                        touched[j] = True
+                        tlist[nt] = j
+                        nt += 1
                 _resolve(pose, cs, prev, pcs, rho2, j, -1, 1.0, tmp, mu_pusher, pdx, pdy, tmp2)
             # moving blocks against every block
             k = 0
             while k < n_active:
                 a = active[k]
                 k += 1
-                for b in range(n):
+                m = n
+                if use_grid:
+                    m = _gather(pose, pose[a, 0], pose[a, 1], rad[a] + rmax + slack, grid_geom, cell_start, cell_items,
+                                touched, tlist, nt, cand)
+                    anchor_x = pose[a, 0]
+                    anchor_y = pose[a, 1]
+                q = 0
+                while q < m:
+                    b = cand[q]
+                    q += 1
                     if b == a:
                         continue
                     ddx = pose[b, 0] - pose[a, 0]
@@ -468,7 +588,23 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                         mover, other, sign = a, b, -1.0
                     if not is_active[mover]:
                         n_active = _activate(mover, pose, cs, prev, pcs, is_active, active, n_active)
+                        if not touched[mover]:
+                            touched[mover] = True
+                            tlist[nt] = mover
+                            nt += 1
                     _resolve(pose, cs, prev, pcs, rho2, mover, other, sign, tmp, mu_block, 0.0, 0.0, tmp2)
+                    if use_grid and mover == a:
+                        ex = pose[a, 0] - anchor_x
+                        ey = pose[a, 1] - anchor_y
+                        if ex * ex + ey * ey > slack * slack:
+                            # a moved far: gather again around it, going on after b
+                            m = _gather(pose, pose[a, 0], pose[a, 1], rad[a] + rmax + slack, grid_geom, cell_start,
+                                        cell_items, touched, tlist, nt, cand)
+                            anchor_x = pose[a, 0]
+                            anchor_y = pose[a, 1]
+                            q = 0
+                            while q < m and cand[q] <= b:
+                                q += 1
             if worst <= converged:
                 break  # every contact already resolved: more iterations change nothing
         # no motion against the push; bounds; what moved
@@ -513,13 +649,15 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
     if greedy:
         if not track_cost:
             return math.nan, 0.0, status
-        _settle(out_pose, half, rad, rho2, best_px, best_py, vx, vy, pc, psn, pht, phl, prad, tmp)
+        _settle(out_pose, half, rad, rho2, best_px, best_py, vx, vy, pc, psn, pht, phl, prad, tmp,
+                use_grid, grid_geom, cell_start, cell_items, touched, tlist, nt, cand, rmax)
         return _cost(out_pose, ga, stats), best_dist, status
     if status == STATUS_BLOCK_OUT_OF_BOUNDS:
         # an invalid random push: report where it stopped, leave the state unchanged
         return (cost0 if track_cost else math.nan), travelled, status
     out_pose[:, :] = pose
-    _settle(out_pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tmp)
+    _settle(out_pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tmp,
+            use_grid, grid_geom, cell_start, cell_items, touched, tlist, nt, cand, rmax)
     if track_cost:
         return _cost(out_pose, ga, stats), travelled, status
     return math.nan, travelled, status
@@ -544,18 +682,27 @@ def _cost(pose, ga, stats):
 
 
 @njit(cache=True)
-def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tmp):
+def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tmp,
+            use_grid, grid_geom, cell_start, cell_items, touched, tlist, nt, cand, rmax):
     """Remove residual overlaps at the end of a push (pusher fixed): each overlap is
     undone by translating one block along the contact normal (the one ahead along v,
-    as during the push), or, for a sideways contact, both blocks apart across v."""
+    as during the push), or, for a sideways contact, both blocks apart across v.
+
+    With ``use_grid``, contact candidates come from the rollout's grid (blocks not in
+    ``tlist[:nt]`` are still at the poses it was built from); blocks moved here join the list."""
     n = pose.shape[0]
     cs = np.empty((n, 2))
     for j in range(n):
         cs[j, 0] = math.cos(pose[j, 2])
         cs[j, 1] = math.sin(pose[j, 2])
+    slack = 1e-3 * rmax
     for it in range(64):
         worst = 0.0
-        for j in range(n):
+        m = n
+        if use_grid:
+            m = _gather(pose, ppx, ppy, prad + rmax, grid_geom, cell_start, cell_items, touched, tlist, nt, cand)
+        for q in range(m):
+            j = cand[q] if use_grid else q
             ddx = pose[j, 0] - ppx
             ddy = pose[j, 1] - ppy
             if ddx * ddx + ddy * ddy < (prad + rad[j]) ** 2:
@@ -565,8 +712,24 @@ def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tm
                     pose[j, 0] += tmp[1] * d
                     pose[j, 1] += tmp[2] * d
                     worst = max(worst, d)
+                    if use_grid and not touched[j]:
+                        touched[j] = True
+                        tlist[nt] = j
+                        nt += 1
         for a in range(n):
-            for b in range(a + 1, n):
+            q = a + 1
+            m = n
+            anchor_x = pose[a, 0]
+            anchor_y = pose[a, 1]
+            if use_grid:
+                m = _gather(pose, pose[a, 0], pose[a, 1], rad[a] + rmax + slack, grid_geom, cell_start, cell_items,
+                            touched, tlist, nt, cand)
+                q = 0
+                while q < m and cand[q] <= a:
+                    q += 1
+            while q < m:
+                b = cand[q] if use_grid else q
+                q += 1
                 ddx = pose[b, 0] - pose[a, 0]
                 ddy = pose[b, 1] - pose[a, 1]
                 rr = rad[a] + rad[b]
@@ -586,12 +749,30 @@ def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tm
                         pose[b, 1] += sy_ * scale
                         pose[a, 0] -= sx_ * scale
                         pose[a, 1] -= sy_ * scale
+                        k = -1  # both moved
                     else:
                         k = b if nv >= 0.0 else a
                         sgn = 1.0 if k == b else -1.0
                         pose[k, 0] += sgn * tmp[1] * d
                         pose[k, 1] += sgn * tmp[2] * d
                     worst = max(worst, d)
+                    if use_grid:
+                        for u in (a, b):
+                            if (k == -1 or k == u) and not touched[u]:
+                                touched[u] = True
+                                tlist[nt] = u
+                                nt += 1
+                        ex = pose[a, 0] - anchor_x
+                        ey = pose[a, 1] - anchor_y
+                        if (k == -1 or k == a) and ex * ex + ey * ey > slack * slack:
+                            # a moved: gather again around it, going on after b
+                            m = _gather(pose, pose[a, 0], pose[a, 1], rad[a] + rmax + slack, grid_geom, cell_start,
+                                        cell_items, touched, tlist, nt, cand)
+                            anchor_x = pose[a, 0]
+                            anchor_y = pose[a, 1]
+                            q = 0
+                            while q < m and cand[q] <= b:
+                                q += 1
         if worst <= 1e-9:
             break
 

@@ -71,11 +71,12 @@ class HardwareConfig:
 HARDWARE_CONTROLLER_DEFAULTS = {"descent_speed_m_per_s": 0.1, "landing_threshold_m": 0.008}
 """PushController settings on hardware, over the simulated ones (overridable with
 ``MakeRearrangementDiagram(controller=)``). The controller detects a landing on a block by the
-measured fence height lagging its command; over LCM the commands arrive in bursts (the loop's
-simulator catches up with real time after each estimate), and at the simulated 0.4 m/s descent
-and 5 mm threshold the arm's resulting tracking lag reads as a landing. A 0.1 m/s descent
-(32 mm in 0.3 s) and an 8 mm threshold (a block is 25 mm tall) tolerate 80 ms. The CommandGuard
-also removes the LCM round trip from the measurement (``position_measured_compensated``)."""
+measured fence height lagging its command; over LCM the measurement arrives 10-30 ms late (and
+the loop's simulator may lag real time by up to ``RealTimePacer.max_lag_s`` before it gives the
+lag up), and at the simulated 0.4 m/s descent and 5 mm threshold the arm's resulting tracking
+lag reads as a landing. A 0.1 m/s descent (32 mm in 0.3 s) and an 8 mm threshold (a block is
+25 mm tall) tolerate 80 ms. The CommandGuard also removes the LCM round trip from the
+measurement (``position_measured_compensated``)."""
 
 
 def hardware_errors(config: HardwareConfig) -> list:

@@ -1,7 +1,8 @@
 """The hardware simulator: the simulated station as a stand-in robot on LCM.
 
-It subscribes ``lcmt_iiwa_command`` on ``IIWA_COMMAND`` (Drake's IiwaCommandReceiver: the arm
-holds its measured position until the first command), publishes ``lcmt_iiwa_status`` on
+It subscribes ``lcmt_iiwa_command`` on ``IIWA_COMMAND`` (:class:`CommandPlayout`: the arm holds
+its measured position until the first command, then follows each command at the time it was
+sent, also when this process is starved of CPU), publishes ``lcmt_iiwa_status`` on
 ``IIWA_STATUS`` every 5 ms and each camera's colour image as ``lcmt_image_array`` (zlib) on
 ``DRAKE_RGBD_CAMERA_IMAGES_<name>`` at the camera's fps, as a real iiwa driver and camera driver
 would, so that ``rearrange run --hardware`` closes the loop against it
@@ -11,7 +12,7 @@ would, so that ``rearrange run --hardware`` closes the loop against it
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
@@ -62,7 +63,7 @@ class FaultClock:
 
 
 class _CommandWatch(LeafSystem):
-    """Sets ``clock.origin_s`` when the IiwaCommandReceiver's ``time`` output first changes."""
+    """Sets ``clock.origin_s`` when the CommandPlayout's ``time`` output first changes."""
 
     def __init__(self, clock: FaultClock):
         super().__init__()
@@ -109,6 +110,118 @@ class _FaultyLink:
                 return
         self._lcm.Publish(channel=channel, buffer=data)
         self.sent += 1
+
+
+@dataclass(frozen=True)
+class _Playout:
+    q: tuple = ()
+    tau: tuple = (0.0,) * 7
+    utime_s: float = 0.0
+    offset_s: float | None = None
+    queue: tuple = ()  # (utime s, q, tau), oldest first
+
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self  # immutable
+
+
+class CommandPlayout(LeafSystem):
+    """The stand-in arm's command input: every ``lcmt_iiwa_command`` on ``channel`` of ``lcm``
+    (a DrakeLcm, polled by the diagram's LcmInterfaceSystem), each applied at the simulated time
+    its ``utime`` says it was sent, plus a latency, rather than the latest one whenever this
+    process gets to read them.
+
+    A real arm never stalls: it receives each command as it is sent. This simulator's process can
+    be starved of CPU; it then catches up with real time, and a receiver that takes the latest
+    message (Drake's IiwaCommandReceiver) hands the simulated arm the motion of the stall at once,
+    a jump the real arm would not see. Here the commands queue and play out at their own pace;
+    the latency is set by the first command and raised when one arrives already due (the sender
+    stalled). A Drake LCM subscription keeps only the latest message, so a starved reader also
+    loses commands: those missing between two received (a gap in ``utime``) are filled in,
+    linearly between the two. When the queue runs more than ``max_latency_s`` ahead (this
+    simulator slower than the sender) the oldest become due sooner, at most two an update: the
+    arm then follows at up to twice the commands' pace rather than with a jump; only a backlog
+    over ``max_backlog_s`` is cut, its oldest commands at once. A ``utime`` more than 0.5 s
+    before the newest is a new sender and restarts the playout; other late or repeated commands
+    are dropped.
+
+    Input ``position_measured`` (7, rad: held until the first command, as the receiver does);
+    outputs ``position`` (7, rad), ``torque`` (7, N m) and ``time`` (1, s: the applied command's
+    ``utime``; 0 before the first). Updated every ``period_s``.
+    """
+
+    def __init__(self, lcm, channel: str, *, period_s: float = IIWA_LCM_PERIOD_S, max_latency_s: float = 0.1,
+                 max_backlog_s: float = 1.0):
+        super().__init__()
+        self.period_s = float(period_s)
+        self.max_latency_s = float(max_latency_s)
+        self.max_backlog_s = float(max_backlog_s)
+        self._inbox = []
+        lcm.Subscribe(channel=channel, handler=self._inbox.append)
+        self._measured = self.DeclareVectorInputPort("position_measured", 7)
+        from pydrake.common.value import AbstractValue
+
+        self._state = self.DeclareAbstractState(AbstractValue.Make(_Playout()))
+        ticket = {self.abstract_state_ticket(self._state)}
+        self.DeclareVectorOutputPort("position", 7, lambda c, o: o.SetFromVector(self._get(c).q or np.zeros(7)),
+                                     ticket)
+        self.DeclareVectorOutputPort("torque", 7, lambda c, o: o.SetFromVector(self._get(c).tau), ticket)
+        self.DeclareVectorOutputPort("time", 1, lambda c, o: o.SetFromVector([self._get(c).utime_s]), ticket)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._latch)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(float(period_s), 0.0, self._update)
+
+    def _get(self, context) -> _Playout:
+        return context.get_abstract_state(self._state).get_value()
+
+    def _latch(self, context, state):
+        q = tuple(float(v) for v in self._measured.Eval(context))
+        state.get_mutable_abstract_state(self._state).set_value(_Playout(q=q))
+        return EventStatus.Succeeded()
+
+    def _update(self, context, state):
+        from drake import lcmt_iiwa_command
+
+        s = self._get(context)
+        t = context.get_time()
+        inbox = self._inbox[:]
+        del self._inbox[:]
+        queue, offset = list(s.queue), s.offset_s
+        for data in inbox:
+            m = lcmt_iiwa_command.decode(data)
+            u = m.utime * 1e-6
+            newest = queue[-1][0] if queue else (s.utime_s if offset is not None else -math.inf)
+            if u <= newest:
+                if u > newest - 0.5:
+                    continue  # late or repeated
+                queue, offset = [], None  # a new sender
+            tau = tuple(float(v) for v in m.joint_torque) if m.num_torques == 7 else (0.0,) * 7
+            q = tuple(float(v) for v in m.joint_position)
+            last = queue[-1] if queue else ((s.utime_s, s.q, s.tau) if offset is not None else None)
+            if last is not None and u - last[0] > 1.5 * self.period_s:
+                # commands lost in between (a subscription keeps only the latest message): the
+                # motion between the last one and this one, linearly, one command a period
+                n = int(round((u - last[0]) / self.period_s))
+                for k in range(1, n):
+                    a = k / n
+                    queue.append((last[0] + a * (u - last[0]), tuple(np.add(np.multiply(1 - a, last[1]),
+                                                                            np.multiply(a, q))),
+                                  tuple(np.add(np.multiply(1 - a, last[2]), np.multiply(a, tau)))))
+            if offset is None or u + offset < t:
+                offset = t - u  # the first command, or one already due: due now
+            queue.append((u, q, tau))
+        if queue and queue[-1][0] + offset - t > self.max_latency_s:
+            offset = t + self.max_latency_s - queue[-1][0]  # the oldest become due sooner
+        new = replace(s, offset_s=offset)
+        played = 0
+        while queue and (queue[0][0] + offset <= t + 1e-9 and played < 2
+                         or queue[-1][0] - queue[0][0] > self.max_backlog_s):
+            u, q, tau = queue.pop(0)
+            new = replace(new, q=q, tau=tau, utime_s=u)
+            played += 1
+        state.get_mutable_abstract_state(self._state).set_value(replace(new, queue=tuple(queue)))
+        return EventStatus.Succeeded()
 
 
 class IiwaStatusPublisher(LeafSystem):
@@ -194,10 +307,8 @@ def MakeHardwareSimulator(scenario, *, lcm, spec=None, faults=()):
     wired to LCM as a robot: see the module docstring. ``lcm``: a DrakeLcm (e.g.
     ``DrakeLcm("udpm://239.255.76.67:7667?ttl=0")``). Subsystems: ``station``,
     ``iiwa_status_publisher``, ``<camera>.image_publisher``; output ``block_poses`` (ground truth)."""
-    from drake import lcmt_iiwa_command
-    from pydrake.manipulation import IiwaCommandReceiver, IiwaControlMode
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
+    from pydrake.systems.lcm import LcmInterfaceSystem
     from pydrake.systems.primitives import SharedPointerSystem
 
     from ..scenario import camera_configs
@@ -209,12 +320,8 @@ def MakeHardwareSimulator(scenario, *, lcm, spec=None, faults=()):
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeRearrangementStation(scenario, spec=spec))
     builder.AddNamedSystem("lcm_holder", SharedPointerSystem(lcm))
-    interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
-    sub = builder.AddNamedSystem("iiwa_command_subscriber", LcmSubscriberSystem.Make(
-        channel=IIWA_COMMAND_CHANNEL, lcm_type=lcmt_iiwa_command, lcm=interface, use_cpp_serializer=True))
-    receiver = builder.AddNamedSystem("iiwa_command_receiver",
-                                      IiwaCommandReceiver(7, IiwaControlMode.kPositionAndTorque))
-    builder.Connect(sub.get_output_port(), receiver.GetInputPort("lcmt_iiwa_command"))
+    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))  # polls lcm while simulating
+    receiver = builder.AddNamedSystem("iiwa_command_playout", CommandPlayout(lcm, IIWA_COMMAND_CHANNEL))
     builder.Connect(station.GetOutputPort("iiwa.position_measured"), receiver.GetInputPort("position_measured"))
     builder.Connect(receiver.GetOutputPort("position"), station.GetInputPort("iiwa.position"))
     builder.Connect(receiver.GetOutputPort("torque"), station.GetInputPort("iiwa.feedforward_torque"))
@@ -235,5 +342,5 @@ def MakeHardwareSimulator(scenario, *, lcm, spec=None, faults=()):
     return diagram
 
 
-__all__ = ["FAULT_KINDS", "FAULT_TARGETS", "Fault", "FaultClock", "IiwaStatusPublisher", "ImagePublisher",
+__all__ = ["CommandPlayout", "FAULT_KINDS", "FAULT_TARGETS", "Fault", "FaultClock", "IiwaStatusPublisher", "ImagePublisher",
            "MakeHardwareSimulator", "encode_image_array", "parse_fault"]

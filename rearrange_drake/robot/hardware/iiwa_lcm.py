@@ -3,6 +3,10 @@ nothing until it is enabled (so no command goes out before the arm's measured po
 
 from __future__ import annotations
 
+import math
+import time
+from typing import Callable
+
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
@@ -25,10 +29,17 @@ class IiwaCommandPublisher(LeafSystem):
     ``joint_position`` and ``joint_torque``, ``utime`` the context time in microseconds.
     ``enabled`` (1; unconnected: enabled): no message is sent while it is <= 0.5.
     ``lcm``: a DrakeLcmInterface (not an LcmInterfaceSystem). ``published`` counts the messages.
+    ``max_catch_up_s``: the most the messages' context time ran ahead of ``clock`` (wall seconds)
+    over any stretch of them, max over i < j of (t_j - t_i) - (wall_j - wall_i); 0 when they never
+    went out faster than real time. A simulator catching up after a stall shows here: the arm
+    received that much motion at once.
     """
 
-    def __init__(self, lcm, channel: str, period_s: float):
+    def __init__(self, lcm, channel: str, period_s: float, *, clock: Callable[[], float] = time.monotonic):
         super().__init__()
+        self._clock = clock
+        self._slack_max = -math.inf  # the largest wall minus context time so far
+        self.max_catch_up_s = 0.0
         self._lcm = lcm
         self._channel = str(channel)
         self._position = self.DeclareVectorInputPort("position", IIWA_NUM_JOINTS)
@@ -53,6 +64,9 @@ class IiwaCommandPublisher(LeafSystem):
         msg.joint_torque = [float(v) for v in tau]
         self._lcm.Publish(channel=self._channel, buffer=msg.encode())
         self.published += 1
+        slack = self._clock() - context.get_time()
+        self._slack_max = max(self._slack_max, slack)
+        self.max_catch_up_s = max(self.max_catch_up_s, self._slack_max - slack)
         return EventStatus.Succeeded()
 
 

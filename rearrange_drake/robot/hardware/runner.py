@@ -49,33 +49,103 @@ def LatchIiwaStatus(diagram, context) -> None:
 @dataclass
 class HardwareRun:
     """How a run on hardware ended: the RunOutcome, why it was stopped ('' when the planner
-    finished), and the guard's last status."""
+    finished), the guard's last status, and the pacing figures (:meth:`RealTimePacer.stats`)."""
 
     outcome: object
     stop_reason: str
     guard: object
+    pacing: dict
 
 
-def _hold(simulator, seconds: float) -> None:
+class RealTimePacer:
+    """Advances a Simulator no faster than real time, in steps to the multiples of ``step_s``
+    simulated seconds (the control period).
+
+    Before each step it sleeps until the step's end is due on ``clock`` (wall seconds). When the
+    simulation has fallen more than ``max_lag_s`` behind (its process was starved of CPU, or a
+    system blocked it, e.g. the planner planning), it does not catch up: it re-anchors its origin
+    to now, so simulated time, and the commanded motion with it, resumes from where it stood at
+    real time. Over any interval, simulated time thus advances at most the wall time elapsed
+    plus ``max_lag_s``. (Drake's ``Simulator.set_target_realtime_rate`` catches up at full speed
+    instead: the arm would receive the motion of the lost time in a burst.) The simulator's own
+    target real-time rate is set to 0. ``resets``: the re-anchorings; ``lost_s``: the wall
+    seconds given up by them; ``max_lag_s_seen``: the most simulated time was found late (s).
+    """
+
+    def __init__(self, simulator, *, step_s: float = 0.005, max_lag_s: float = 0.01,
+                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep):
+        if not (step_s > 0 and max_lag_s >= 0):
+            raise ValueError(f"step_s must be > 0 and max_lag_s >= 0, got {step_s}, {max_lag_s}")
+        self.simulator = simulator
+        self.step_s = float(step_s)
+        self.max_lag_s = float(max_lag_s)
+        self._clock = clock
+        self._sleep = sleep
+        self._origin = None  # (wall s, simulated s) at which the two clocks were anchored
+        self.resets = 0
+        self.lost_s = 0.0
+        self.max_lag_s_seen = 0.0
+        simulator.set_target_realtime_rate(0.0)
+
+    def restart(self) -> None:
+        """Anchor the clocks now (the next step is due ``step_s`` from now)."""
+        self._origin = (self._clock(), self.simulator.get_context().get_time())
+
+    def advance_to(self, t_end: float) -> None:
+        """Advance the simulator to ``t_end`` simulated seconds, paced as described above."""
+        context = self.simulator.get_context()
+        if self._origin is None:
+            self.restart()
+        n = t_end / self.step_s
+        if abs(n - round(n)) < 1e-6:
+            t_end = round(n) * self.step_s  # exactly on the grid, as the periodic events' times are
+        while context.get_time() < t_end:
+            t = context.get_time()
+            # the next multiple of step_s (the periodic events' grid), or t_end
+            t_next = min((math.floor(t / self.step_s + 1e-6) + 1) * self.step_s, t_end)
+            wall0, sim0 = self._origin
+            ahead = wall0 + (t_next - sim0) - self._clock()
+            if ahead > 0:
+                self._sleep(ahead)
+            else:
+                lag = (t_next - t) - ahead  # how late simulated time is now (>= the step)
+                self.max_lag_s_seen = max(self.max_lag_s_seen, lag)
+                if lag > self.max_lag_s:
+                    self.resets += 1
+                    self.lost_s += lag
+                    self.restart()
+                    continue  # the step is due step_s from now
+            self.simulator.AdvanceTo(t_next)
+
+    def stats(self) -> dict:
+        """The pacing figures for a run log: resets, lost_s, largest_lag_s (s)."""
+        return {"resets": self.resets, "lost_s": round(self.lost_s, 3),
+                "largest_lag_s": round(self.max_lag_s_seen, 3)}
+
+
+def _hold(pacer: RealTimePacer, seconds: float) -> None:
     """Keep simulating (the guard sending its hold command) for ``seconds``; a second Ctrl-C cuts it short."""
     if seconds <= 0:
         return
+    simulator = pacer.simulator
     try:
         try:
-            simulator.AdvanceTo(simulator.get_context().get_time() + seconds)
+            pacer.advance_to(simulator.get_context().get_time() + seconds)
         except RuntimeError:
             # Ctrl-C arrived inside a step (in a Python system's callback): the simulator refuses
             # to go on until it is initialized again; the stopped guard keeps holding through it
             simulator.Initialize()
-            simulator.AdvanceTo(simulator.get_context().get_time() + seconds)
+            pacer.restart()
+            pacer.advance_to(simulator.get_context().get_time() + seconds)
     except KeyboardInterrupt:
         pass
 
 
 def RunOnHardware(diagram, simulator, hardware_config, *, max_sim_s: float | None = None,
                   on_push: Callable | None = None, on_progress: Callable | None = None,
-                  chunk_s: float = 0.1) -> HardwareRun:
-    """Advance ``simulator`` (real time, already configured) until the planner finishes, the guard
+                  chunk_s: float = 0.1, pacer: RealTimePacer | None = None) -> HardwareRun:
+    """Advance ``simulator`` in real time (``pacer``; default a :class:`RealTimePacer` with the
+    guard's period as its step: never faster than real time) until the planner finishes, the guard
     stops (a refused command), ``IIWA_STATUS`` is lost for ``hardware_config.status_timeout_s``
     wall seconds, ``max_sim_s``, or Ctrl-C. On a stop or Ctrl-C the guard holds the arm at its
     measured position for ``hold_on_exit_s`` before returning. Call :func:`WaitForIiwaStatus`
@@ -87,6 +157,7 @@ def RunOnHardware(diagram, simulator, hardware_config, *, max_sim_s: float | Non
     context = simulator.get_mutable_context()
     pctx = planner.GetMyContextFromRoot(context)
     gctx = guard.GetMyMutableContextFromRoot(context)
+    pacer = pacer if pacer is not None else RealTimePacer(simulator, step_s=guard.period_s)
     wall0 = time.perf_counter()
     reported = 0
     interrupted = False
@@ -114,15 +185,15 @@ def RunOnHardware(diagram, simulator, hardware_config, *, max_sim_s: float | Non
                 break
             if loop.status.finished or (max_sim_s is not None and t >= max_sim_s - 1e-9):
                 break
-            simulator.AdvanceTo(t + chunk_s if max_sim_s is None else min(t + chunk_s, max_sim_s))
+            pacer.advance_to(t + chunk_s if max_sim_s is None else min(t + chunk_s, max_sim_s))
     except KeyboardInterrupt:
         interrupted = True
         guard.Stop(gctx, "interrupted")
     if stop or interrupted:
-        _hold(simulator, hardware_config.hold_on_exit_s)
+        _hold(pacer, hardware_config.hold_on_exit_s)
     loop = planner.get_loop_state(pctx)
     outcome = RunOutcome(loop.status, loop, None, context.get_time(), time.perf_counter() - wall0, interrupted)
-    return HardwareRun(outcome, stop, guard.get_guard_status(gctx))
+    return HardwareRun(outcome, stop, guard.get_guard_status(gctx), pacer.stats())
 
 
 @dataclass
@@ -231,5 +302,5 @@ def DrawDryRun(meshcat, spec, result: DryRunResult, *, prefix: str = "dry_run") 
             RotationMatrix.MakeZRotation(yaw), [float(p[0]), float(p[1]), 0.018]))
 
 
-__all__ = ["DrawDryRun", "DryRun", "DryRunResult", "HardwareRun", "LatchIiwaStatus", "RunOnHardware",
-           "WaitForIiwaStatus"]
+__all__ = ["DrawDryRun", "DryRun", "DryRunResult", "HardwareRun", "LatchIiwaStatus", "RealTimePacer",
+           "RunOnHardware", "WaitForIiwaStatus"]

@@ -82,9 +82,10 @@ def estimate_frame(images: Mapping[str, np.ndarray], views: Mapping[str, CameraV
     """Detect tags in each camera's image, fit planar poses on the known tag plane and fuse
     across cameras.
 
-    Rejected (counted, never used): ids not in ``block_ids`` (when given) ``unknown_id``; an id
-    seen more than once in one image ``duplicate`` (every copy); corners that are not a square
-    of side ``tag_side_m`` within ``side_tolerance`` on the plane ``implausible``; cameras whose
+    Rejected (counted, never used): ids not in ``block_ids`` (when given) ``unknown_id``; corners
+    that are not a square of side ``tag_side_m`` within ``side_tolerance`` on the plane
+    ``implausible``; an id with more than one plausible square in one image ``duplicate`` (every
+    copy; an implausible copy, such as a side tag seen obliquely, does not count); cameras whose
     estimates of one block differ by more than the fusion tolerances ``inconsistent`` (all of them).
     Images missing from ``images`` (or None) are skipped.
     """
@@ -96,28 +97,29 @@ def estimate_frame(images: Mapping[str, np.ndarray], views: Mapping[str, CameraV
         image = images.get(name)
         if image is None:
             continue
-        dets = detect_tags(image, detector)
-        counts: dict[int, int] = {}
-        for d in dets:
-            counts[d.tag_id] = counts.get(d.tag_id, 0) + 1
         fit = []
-        for d in dets:
+        for d in detect_tags(image, detector):
             obs = Observation(name, d.tag_id, d.corners_px, None, "used")
             out.observations.append(obs)
             if known is not None and d.tag_id not in known:
                 obs.status = "unknown_id"
-            elif counts[d.tag_id] > 1:
-                obs.status = "duplicate"
             else:
                 fit.append(obs)
         poses = planar_tag_poses(view.camera, [o.corners_px for o in fit], plane_z_m=view.plane_z_m,
                                  face=view.face, tag_side_m=tag_side_m)
+        plausible: dict[int, list[Observation]] = {}
         for obs, pose in zip(fit, poses):
             obs.pose = pose
             if pose is None or not pose.plausible(tag_side_m, side_tolerance=side_tolerance):
-                obs.status = "implausible"
+                obs.status = "implausible"  # e.g. a cube's side tag, seen edge-on next to its face-down tag
             else:
-                per_id.setdefault(obs.tag_id, []).append(obs)
+                plausible.setdefault(obs.tag_id, []).append(obs)
+        for tag_id, group in plausible.items():
+            if len(group) > 1:
+                for obs in group:
+                    obs.status = "duplicate"
+            else:
+                per_id.setdefault(tag_id, []).append(group[0])
         for obs in out.observations:
             if obs.camera == name and obs.status != "used":
                 out.rejected[obs.status] += 1

@@ -48,15 +48,19 @@ class BlockPoses(LeafSystem):
         output.SetFromVector(out)
 
     def heights_and_tilts(self, context) -> np.ndarray:
-        """(n, 2): for each block its frame's height above the world origin (m) and its tilt
-        (deg): the angle between world z and the nearest of its axes (0 when lying flat on a
-        face; a block resting on another's edge or tipped shows here, not in ``block_poses``)."""
+        """(n, 3): for each block its frame's height above the world origin (m), its tilt (deg):
+        the angle between world z and the nearest of its axes (0 when lying flat on a face; a
+        block resting on another's edge or tipped shows here, not in ``block_poses``), and its
+        roll (deg): the angle between world z and its own z axis (0 on its bottom face, 90 rolled
+        onto a side, 180 upside down; a cube rolled onto a side has tilt 0)."""
         poses = self._body_poses.Eval(context)
-        out = np.empty((len(self._indices), 2))
+        out = np.empty((len(self._indices), 3))
         for k, i in enumerate(self._indices):
             X = poses[i]
+            R = X.rotation().matrix()
             out[k, 0] = X.translation()[2]
-            out[k, 1] = np.degrees(np.arccos(np.clip(np.max(np.abs(X.rotation().matrix()[2, :])), -1.0, 1.0)))
+            out[k, 1] = np.degrees(np.arccos(np.clip(np.max(np.abs(R[2, :])), -1.0, 1.0)))
+            out[k, 2] = np.degrees(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
         return out
 
 

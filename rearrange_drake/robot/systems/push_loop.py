@@ -4,7 +4,10 @@ A :class:`PushLoop` LeafSystem sends one :class:`PushCommand` at a time to the P
 waits for the controller to report it done or aborted, then for an estimate newer than the end
 of the push by ``settle_s``, checks the observation (blocks never seen, unseen too long, off the
 table), and asks its subclass for the next push (:meth:`PushLoop.decide`). Deciding happens
-inside a discrete update, so simulated time stands still while it plans. The loop never raises
+inside a discrete update, so simulated time stands still while it plans. With ``confirm_s``
+an observation that is TERMINAL is confirmed before the run is called solved: the estimates of
+the next ``confirm_s`` seconds (the blocks at rest) are averaged, and the run is solved only if
+the average is TERMINAL too; otherwise the loop goes on from the average. The loop never raises
 out of the simulation: an error inside it ends the run as failed, with the error as the reason.
 
 The loop's abstract state (:class:`LoopState`) holds where the run is: its phase, the command
@@ -37,8 +40,9 @@ class PlannerStatus:
     settling), solved, failed (``reason`` says why, in one line; also a run that hit a cap).
     ``objects_at_goal`` of ``num_objects`` and ``cost`` of the latest observation;
     ``pushes_sent`` / ``pushes_done`` / ``pushes_aborted``; ``replans`` and ``repairs``;
-    ``last_replan_wall_s``: wall seconds the last decision took; ``time_s``: when the status
-    last changed (simulated seconds).
+    ``last_replan_wall_s``: wall seconds the last decision took; ``unconfirmed``: TERMINAL
+    observations that the average of the following estimates did not confirm (``confirm_s``);
+    ``time_s``: when the status last changed (simulated seconds).
     """
 
     mode: str = "planning"
@@ -51,6 +55,7 @@ class PlannerStatus:
     replans: int = 0
     repairs: int = 0
     last_replan_wall_s: float = 0.0
+    unconfirmed: int = 0
     reason: str = ""
     time_s: float = 0.0
 
@@ -98,7 +103,9 @@ class PushRecord:
 @dataclass(frozen=True)
 class LoopState:
     """The loop's abstract state. ``phase``: waiting (for the first full estimate), executing,
-    settling, solved, failed."""
+    settling, confirming (averaging estimates of a TERMINAL observation), solved, failed.
+    ``confirm``: while confirming, (start time s, sum of x, y, cos yaw, sin yaw per block
+    (n, 4), frames averaged, time of the last frame s)."""
 
     phase: str = "waiting"
     command: PushCommand = NO_COMMAND
@@ -107,6 +114,7 @@ class LoopState:
     records: tuple = ()
     t_push_end: float = math.nan
     observed: np.ndarray | None = None
+    confirm: tuple | None = None
 
     def __copy__(self):
         return self
@@ -123,15 +131,15 @@ class PushLoop(LeafSystem):
     ``task``: the run's task (goals resolved once); ``meters_per_unit``: problem units to
     metres; ``table_xy_bounds_m``: (xmin, xmax, ymin, ymax) of the table top (a block estimated
     outside fails the run); ``settle_s``, ``first_estimate_timeout_s``, ``max_unseen_s``,
-    ``max_pushes``, ``max_sim_time_s``, ``period_s``: see
-    :class:`~rearrange_drake.robot.closed_loop_config.ClosedLoopConfig`.
+    ``max_pushes``, ``max_sim_time_s``, ``period_s``, ``confirm_s`` (0: a single TERMINAL
+    observation ends the run): see :class:`~rearrange_drake.robot.closed_loop_config.ClosedLoopConfig`.
 
     Subclasses implement :meth:`start` and :meth:`decide`.
     """
 
     def __init__(self, *, task, meters_per_unit: float, table_xy_bounds_m, settle_s: float = 0.2,
                  first_estimate_timeout_s: float = 5.0, max_unseen_s: float = 30.0, max_pushes: int = 2000,
-                 max_sim_time_s: float = 1800.0, period_s: float = 0.05):
+                 max_sim_time_s: float = 1800.0, period_s: float = 0.05, confirm_s: float = 0.0):
         super().__init__()
         self.task = task
         self.goals = Goals(task)
@@ -143,6 +151,7 @@ class PushLoop(LeafSystem):
         self.max_unseen_s = float(max_unseen_s)
         self.max_pushes = int(max_pushes)
         self.max_sim_time_s = float(max_sim_time_s)
+        self.confirm_s = float(confirm_s)
         self.block_ids = [b.id for b in task.problem.blocks]
         self._est = self.DeclareAbstractInputPort(
             "estimated_poses", AbstractValue.Make(EstimatedPoses.never_seen(self.block_ids)))
@@ -224,15 +233,44 @@ class PushLoop(LeafSystem):
                 return self._finish(self._close_record(s, x), t, "failed", problem)
             s = self._close_record(s, x)
             if self.done_goals.is_terminal(x):
-                return self._finish(replace(s, observed=x), t, "solved", "")
-            if s.status.pushes_sent >= self.max_pushes:
-                return self._finish(replace(s, observed=x), t, "failed", f"push cap reached ({self.max_pushes} pushes)")
-            if t > self.max_sim_time_s:
-                return self._finish(replace(s, observed=x), t, "failed",
-                                    f"simulated time cap reached ({self.max_sim_time_s:.0f} s)")
-            aborted = bool(s.records and s.records[-1].fault)
-            return self._apply(s, x, t, *self.decide(x, s.memory, aborted, t))
+                if self.confirm_s <= 0:
+                    return self._finish(replace(s, observed=x), t, "solved", "")
+                return replace(s, phase="confirming", observed=x, confirm=(t, _frame(x), 1, est.time_s))
+            return self._continue(s, x, t)
+        if s.phase == "confirming":
+            return self._confirm(s, est, t)
         return s
+
+    def _continue(self, s: LoopState, x: np.ndarray, t: float) -> LoopState:
+        """After a push (observation ``x``, not TERMINAL): the caps, then the next decision."""
+        if s.status.pushes_sent >= self.max_pushes:
+            return self._finish(replace(s, observed=x), t, "failed", f"push cap reached ({self.max_pushes} pushes)")
+        if t > self.max_sim_time_s:
+            return self._finish(replace(s, observed=x), t, "failed",
+                                f"simulated time cap reached ({self.max_sim_time_s:.0f} s)")
+        aborted = bool(s.records and s.records[-1].fault)
+        return self._apply(s, x, t, *self.decide(x, s.memory, aborted, t))
+
+    def _confirm(self, s: LoopState, est: EstimatedPoses | None, t: float) -> LoopState:
+        """Average the estimates of a TERMINAL observation for ``confirm_s``; then solved, or go on."""
+        t0, total, n, last = s.confirm
+        if est is not None and est.time_s > last + 1e-9:
+            x, problem = self._observe(est, t)
+            if problem:
+                return self._finish(replace(s, confirm=None), t, "failed", problem)
+            total, n, last = total + _frame(x), n + 1, est.time_s
+            s = replace(s, confirm=(t0, total, n, last))
+        if t < t0 + self.confirm_s - 1e-9:
+            return s
+        mean = total / n
+        xa = np.column_stack([mean[:, 0], mean[:, 1], np.arctan2(mean[:, 3], mean[:, 2])])
+        s = replace(s, phase="settling", confirm=None, observed=xa)
+        if self.done_goals.is_terminal(xa):
+            return self._finish(s, t, "solved", "")
+        s = replace(s, status=replace(s.status, unconfirmed=s.status.unconfirmed + 1))
+        if s.memory is None and not s.records:  # the first observation: the first plan
+            return self._apply(s, xa, t, *self.start(xa, t))
+        return self._continue(s, xa, t)
 
     def _wait_first(self, s: LoopState, est: EstimatedPoses | None, t: float) -> LoopState:
         seen = est.ever_seen if est is not None else np.zeros(len(self.block_ids), bool)
@@ -246,6 +284,8 @@ class PushLoop(LeafSystem):
         x, problem = self._observe(est, t)
         if problem:
             return self._finish(s, t, "failed", problem)
+        if self.done_goals.is_terminal(x) and self.confirm_s > 0:
+            return replace(s, phase="confirming", observed=x, confirm=(t, _frame(x), 1, est.time_s))
         if self.done_goals.is_terminal(x):
             return self._finish(replace(s, observed=x), t, "solved", "")
         return self._apply(s, x, t, *self.start(x, t))
@@ -308,6 +348,11 @@ class PushLoop(LeafSystem):
 
     def _finish(self, s: LoopState, t: float, mode: str, reason: str) -> LoopState:
         return replace(s, phase=mode, status=replace(s.status, mode=mode, reason=reason, time_s=t))
+
+
+def _frame(x: np.ndarray) -> np.ndarray:
+    """One observation (n, 3) as summable rows (x, y, cos yaw, sin yaw)."""
+    return np.column_stack([x[:, 0], x[:, 1], np.cos(x[:, 2]), np.sin(x[:, 2])])
 
 
 __all__ = ["LoopState", "MODES", "PlannerStatus", "PushLoop", "PushRecord"]

@@ -62,7 +62,8 @@ class RearrangementPlanner(PushLoop):
         super().__init__(task=task, meters_per_unit=meters_per_unit, table_xy_bounds_m=table_xy_bounds_m,
                          settle_s=config.settle_s, first_estimate_timeout_s=config.first_estimate_timeout_s,
                          max_unseen_s=config.max_unseen_s, max_pushes=config.max_pushes,
-                         max_sim_time_s=config.max_sim_time_s, period_s=config.period_s)
+                         max_sim_time_s=config.max_sim_time_s, period_s=config.period_s,
+                         confirm_s=config.confirm_s)
         self.config = config
         self.settings = replan_settings(config, meters_per_unit=meters_per_unit, problem=task.problem,
                                         table_xy_bounds_m=table_xy_bounds_m)
