@@ -84,6 +84,9 @@ NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, si
 # UTC: no goal margin, no plan shortening, no confirmation of a solved observation, the paper's
 # sampler), kept in the results for comparison; they cannot be re-run with this code.
 EARLIER_VARIANTS = ("earlier-default", "earlier-apriltag-noise")
+# Records of commit 63e7200, whose confirmation started only from an observation inside the
+# tightened tolerances (the tolerances less goal_margin_m), not inside the goals' own
+TIGHT_TRIGGER_VARIANTS = ("tight-trigger", "apriltag-noise-tight-trigger")
 NOISE_SCALE = {"noise-free": 0.0, "noise-avg-10": 1.0 / math.sqrt(10.0)}
 # the variants of these two tables ran with the earlier code: their baseline is earlier-default
 CONFIG_VARIANTS = ("earlier-default", "replan-every-push", "no-repair", "deviation-inf")
@@ -347,8 +350,15 @@ def _f(v: float, nd: int = 0) -> str:
     return f"{v:.{nd}f}"
 
 
+def succeeded(r: dict) -> bool:
+    """The run's success: the TRUE final state is TERMINAL and, closed loop, the loop itself
+    ended solved (a run that reached the caps is not a success even if the blocks happened to
+    be at goal when it was stopped)."""
+    return bool(r["solved"]) and (r["mode"] == "open" or bool(r.get("loop_solved")))
+
+
 def _success(rs: list[dict]) -> str:
-    k, n = sum(r["solved"] for r in rs), len(rs)
+    k, n = sum(succeeded(r) for r in rs), len(rs)
     if not n:
         return "–"
     lo, hi = wilson_interval(k, n)
@@ -361,9 +371,11 @@ def _problem_order(records: list[dict]) -> list[str]:
 
 
 def _reason_class(r: dict) -> str:
-    if r["solved"]:
+    if succeeded(r):
         return "solved"
     reason = r.get("reason", "")
+    if r["solved"]:
+        return f"{_reason_class({**r, 'solved': False})}, true state TERMINAL"
     if r["mode"] == "open":
         return "plan replayed, true state not TERMINAL" if reason.startswith("plan finished") else (reason or "?")
     if r.get("loop_solved"):
@@ -471,9 +483,11 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "table), replayed push by push with `PlanPlayer`. Closed loop: `RearrangementPlanner` with the default "
          "`ClosedLoopConfig` (deviation 2 mm / 0.2 rad, repair on, first plan at the problem's time limit, "
          "replans 3 s, 3 stalled replans fail the run, caps 2000 pushes and 1800 simulated s).",
-         "- Success: the world's TRUE final state is TERMINAL (`Goals(task).is_terminal`); the loop itself "
-         "stops at the first TERMINAL observation (confirmed by the average of the next second's estimates, "
-         "except in the no-confirm rows). Trial N uses seed N; character trial N plans letter N mod 26. "
+         "- Success: the world's TRUE final state is TERMINAL (`Goals(task).is_terminal`) and, closed loop, "
+         "the loop ended solved (it stops at the first TERMINAL observation, confirmed by the average of the "
+         "next second's estimates except in the no-confirm rows; a run stopped by a cap is not a success even "
+         "when the blocks happen to be at goal; before this stop such runs counted). Trial N uses seed N; "
+         "character trial N plans letter N mod 26. "
          "Intervals: 95% Wilson score. Medians over all runs of the row (solved or not).",
          "- Prediction error: per push, the largest block position error of the observation against the "
          "surrogate's prediction for that push (including the observation noise); the cell is the median over "
@@ -485,7 +499,9 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          f"scenes as the noise (σ = {NOISE_ABSOLUTE['apriltag-noise'][0] * 1e3:g} mm, "
          f"{NOISE_ABSOLUTE['apriltag-noise'][1]:g} rad). The default averages the estimates of the second after "
          "a TERMINAL observation and stops only if the average is TERMINAL too (`confirm_s`); rows `no-confirm`: "
-         "`confirm_s = 0`, a single TERMINAL observation ends the run. Rows `earlier-...` (and the open-loop "
+         "`confirm_s = 0`, a single TERMINAL observation ends the run; rows `tight-trigger`: commit 63e7200, whose "
+         "confirmation started only from an observation inside the tightened tolerances (with noise "
+         "comparable to `goal_margin_m` no single frame ever was, for 25 blocks at once). Rows `earlier-...` (and the open-loop "
          "rows, and the two variant tables below): runs made with the code of 2026-12-16 13:00-15:00 UTC "
          "(no `goal_margin_m`, no plan shortening, no confirmation, the paper's sampler), kept for "
          "comparison.", "",
@@ -494,8 +510,8 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "median simulated (s) |",
          "|---|---|---|---|---|---|---|---|---|---|"]
     for p in problems:
-        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "earlier-default"),
-                              ("closed", "no-confirm"), ("closed", "apriltag-noise"),
+        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "tight-trigger"),
+                              ("closed", "earlier-default"), ("closed", "no-confirm"), ("closed", "apriltag-noise"),
                               ("closed", "earlier-apriltag-noise")):
             rs = sorted((r for r in records if r["problem"] == p and r["mode"] == mode and r["variant"] == variant),
                         key=lambda r: r["seed"])
@@ -538,7 +554,7 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
                             f"{NOISE_RAD / math.sqrt(10):.4f} rad), what averaging 10 frames of the resting "
                             "blocks would give; `noise-free`: exact observations; `earlier-default`: σ = "
                             f"{NOISE_M * 1e3:g} mm, {NOISE_RAD:g} rad. All ran with the earlier code (see above).")
-    fails = sorted((r for r in records if not r["solved"]),
+    fails = sorted((r for r in records if not succeeded(r)),
                    key=lambda r: (r["variant"] != "default", r["variant"], r["mode"], r["problem"], r["seed"]))
     L += ["", "### Runs not solved", ""]
     if not fails:

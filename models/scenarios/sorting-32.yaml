@@ -31,7 +31,9 @@ cameras:
     name: under_table
     width: 640
     height: 480
-    focal: !FovDegrees {y: 40.0}
+    # 50 deg: the view reaches 69 mm past the workspace's long edges (40 deg: 20 mm), beyond the
+    # pusher margin, so a block pushed out of the workspace stays in view (Sorting-32 seed 2 lost one)
+    focal: !FovDegrees {y: 50.0}
     X_PB:
       translation: [0.0, 0.0, -0.481]  # 0.481 m below the table top, looking straight up (+z)
       rotation: !Rpy {deg: [0.0, 0.0, 0.0]}

@@ -50,11 +50,13 @@ class ClosedLoopConfig:
 
     - ``settle_s``: after a push ends, wait for an estimate at least this much newer before
       deciding (the blocks come to rest, the cameras see them).
-    - ``confirm_s``: an observation that is TERMINAL is confirmed by averaging the estimates of
-      the next ``confirm_s`` seconds (the blocks at rest): the run is solved only if the average
-      is TERMINAL too, else the loop goes on from the average (0: one observation decides). A
-      block a fraction of a millimetre outside its tolerance is otherwise seen inside it by one
-      noisy frame in a few (``benchmarks/closed_loop.md``).
+    - ``confirm_s``: an observation within the goals' tolerances is confirmed by averaging the
+      estimates of the next ``confirm_s`` seconds (the blocks at rest): the run is solved only if
+      the average is within the tolerances less ``goal_margin_m``, else the loop goes on from the
+      average (0: one observation decides, within the tightened tolerances). A block a fraction
+      of a millimetre outside its tolerance is otherwise seen inside it by one noisy frame in a
+      few, and with noise comparable to the margin no single frame has every block inside the
+      tightened tolerances (``benchmarks/closed_loop.md``).
     - ``max_pushes``, ``max_sim_time_s`` (simulated or robot seconds; the paper capped its real
       runs at 30 minutes): the run ends, not solved, past either.
     - ``first_estimate_timeout_s``: a block never seen by then fails the run, naming it.

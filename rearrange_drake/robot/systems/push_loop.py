@@ -5,9 +5,12 @@ waits for the controller to report it done or aborted, then for an estimate newe
 of the push by ``settle_s``, checks the observation (blocks never seen, unseen too long, off the
 table), and asks its subclass for the next push (:meth:`PushLoop.decide`). Deciding happens
 inside a discrete update, so simulated time stands still while it plans. With ``confirm_s``
-an observation that is TERMINAL is confirmed before the run is called solved: the estimates of
-the next ``confirm_s`` seconds (the blocks at rest) are averaged, and the run is solved only if
-the average is TERMINAL too; otherwise the loop goes on from the average. The loop never raises
+an observation within the goals' tolerances is confirmed before the run is called solved: the
+estimates of the next ``confirm_s`` seconds (the blocks at rest) are averaged, and the run is
+solved only if the average is TERMINAL for the goals the run must reach (``done_goals``: the
+planner's tolerances less its goal margin); otherwise the loop goes on from the average. (A
+single frame whose noise is comparable to that margin is almost never inside the tightened
+tolerances for every block at once; the average is.) The loop never raises
 out of the simulation: an error inside it ends the run as failed, with the error as the reason.
 
 The loop's abstract state (:class:`LoopState`) holds where the run is: its phase, the command
@@ -232,10 +235,10 @@ class PushLoop(LeafSystem):
             if problem:
                 return self._finish(self._close_record(s, x), t, "failed", problem)
             s = self._close_record(s, x)
-            if self.done_goals.is_terminal(x):
-                if self.confirm_s <= 0:
-                    return self._finish(replace(s, observed=x), t, "solved", "")
+            if self.confirm_s > 0 and self.goals.is_terminal(x):
                 return replace(s, phase="confirming", observed=x, confirm=(t, _frame(x), 1, est.time_s))
+            if self.done_goals.is_terminal(x):
+                return self._finish(replace(s, observed=x), t, "solved", "")
             return self._continue(s, x, t)
         if s.phase == "confirming":
             return self._confirm(s, est, t)
@@ -284,7 +287,7 @@ class PushLoop(LeafSystem):
         x, problem = self._observe(est, t)
         if problem:
             return self._finish(s, t, "failed", problem)
-        if self.done_goals.is_terminal(x) and self.confirm_s > 0:
+        if self.confirm_s > 0 and self.goals.is_terminal(x):
             return replace(s, phase="confirming", observed=x, confirm=(t, _frame(x), 1, est.time_s))
         if self.done_goals.is_terminal(x):
             return self._finish(replace(s, observed=x), t, "solved", "")
