@@ -386,6 +386,17 @@ def _gather(pose, x, y, r, grid_geom, cell_start, cell_items, touched, tlist, nt
 
 
 @njit(cache=True)
+def _gather_after(pose, a, b, r, grid_geom, cell_start, cell_items, touched, tlist, nt, cand):
+    """Candidates (see :func:`_gather`) within ``r`` of block ``a``'s centre: (how many, the
+    index of the first one with an id above ``b``, where a pass over them goes on)."""
+    m = _gather(pose, pose[a, 0], pose[a, 1], r, grid_geom, cell_start, cell_items, touched, tlist, nt, cand)
+    q = 0
+    while q < m and cand[q] <= b:
+        q += 1
+    return m, q
+
+
+@njit(cache=True)
 def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, phl,
                  bounds, step, iterations, mu_pusher, mu_block, greedy, track_cost,
                  out_pose, stats):
@@ -598,13 +609,10 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                         ey = pose[a, 1] - anchor_y
                         if ex * ex + ey * ey > slack * slack:
                             # a moved far: gather again around it, going on after b
-                            m = _gather(pose, pose[a, 0], pose[a, 1], rad[a] + rmax + slack, grid_geom, cell_start,
-                                        cell_items, touched, tlist, nt, cand)
+                            m, q = _gather_after(pose, a, b, rad[a] + rmax + slack, grid_geom, cell_start,
+                                                 cell_items, touched, tlist, nt, cand)
                             anchor_x = pose[a, 0]
                             anchor_y = pose[a, 1]
-                            q = 0
-                            while q < m and cand[q] <= b:
-                                q += 1
             if worst <= converged:
                 break  # every contact already resolved: more iterations change nothing
         # no motion against the push; bounds; what moved
@@ -722,11 +730,8 @@ def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tm
             anchor_x = pose[a, 0]
             anchor_y = pose[a, 1]
             if use_grid:
-                m = _gather(pose, pose[a, 0], pose[a, 1], rad[a] + rmax + slack, grid_geom, cell_start, cell_items,
-                            touched, tlist, nt, cand)
-                q = 0
-                while q < m and cand[q] <= a:
-                    q += 1
+                m, q = _gather_after(pose, a, a, rad[a] + rmax + slack, grid_geom, cell_start, cell_items,
+                                     touched, tlist, nt, cand)
             while q < m:
                 b = cand[q] if use_grid else q
                 q += 1
@@ -766,13 +771,10 @@ def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tm
                         ey = pose[a, 1] - anchor_y
                         if (k == -1 or k == a) and ex * ex + ey * ey > slack * slack:
                             # a moved: gather again around it, going on after b
-                            m = _gather(pose, pose[a, 0], pose[a, 1], rad[a] + rmax + slack, grid_geom, cell_start,
-                                        cell_items, touched, tlist, nt, cand)
+                            m, q = _gather_after(pose, a, b, rad[a] + rmax + slack, grid_geom, cell_start,
+                                                 cell_items, touched, tlist, nt, cand)
                             anchor_x = pose[a, 0]
                             anchor_y = pose[a, 1]
-                            q = 0
-                            while q < m and cand[q] <= b:
-                                q += 1
         if worst <= 1e-9:
             break
 
