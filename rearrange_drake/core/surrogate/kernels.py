@@ -385,6 +385,17 @@ def _gather(pose, x, y, r, grid_geom, cell_start, cell_items, touched, tlist, nt
     return m
 
 
+@njit(cache=True, inline="always")
+def _touch(j, touched, tlist, nt):
+    """Add block j to the touched list (blocks that may have left their start poses); returns
+    the list's new length."""
+    if not touched[j]:
+        touched[j] = True
+        tlist[nt] = j
+        nt += 1
+    return nt
+
+
 @njit(cache=True)
 def _gather_after(pose, a, b, r, grid_geom, cell_start, cell_items, touched, tlist, nt, cand):
     """Candidates (see :func:`_gather`) within ``r`` of block ``a``'s centre: (how many, the
@@ -561,10 +572,7 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                 worst = max(worst, d)
                 if not is_active[j]:
                     n_active = _activate(j, pose, cs, prev, pcs, is_active, active, n_active)
-                    if not touched[j]:
-                        touched[j] = True
-                        tlist[nt] = j
-                        nt += 1
+                    nt = _touch(j, touched, tlist, nt)
                 _resolve(pose, cs, prev, pcs, rho2, j, -1, 1.0, tmp, mu_pusher, pdx, pdy, tmp2)
             # moving blocks against every block
             k = 0
@@ -599,10 +607,7 @@ def push_rollout(pose_in, half, rad, rho2, ga, sx, sy, vx, vy, max_dist, pht, ph
                         mover, other, sign = a, b, -1.0
                     if not is_active[mover]:
                         n_active = _activate(mover, pose, cs, prev, pcs, is_active, active, n_active)
-                        if not touched[mover]:
-                            touched[mover] = True
-                            tlist[nt] = mover
-                            nt += 1
+                        nt = _touch(mover, touched, tlist, nt)
                     _resolve(pose, cs, prev, pcs, rho2, mover, other, sign, tmp, mu_block, 0.0, 0.0, tmp2)
                     if use_grid and mover == a:
                         ex = pose[a, 0] - anchor_x
@@ -720,10 +725,8 @@ def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tm
                     pose[j, 0] += tmp[1] * d
                     pose[j, 1] += tmp[2] * d
                     worst = max(worst, d)
-                    if use_grid and not touched[j]:
-                        touched[j] = True
-                        tlist[nt] = j
-                        nt += 1
+                    if use_grid:
+                        nt = _touch(j, touched, tlist, nt)
         for a in range(n):
             q = a + 1
             m = n
@@ -762,11 +765,10 @@ def _settle(pose, half, rad, rho2, ppx, ppy, vx, vy, pc, psn, pht, phl, prad, tm
                         pose[k, 1] += sgn * tmp[2] * d
                     worst = max(worst, d)
                     if use_grid:
-                        for u in (a, b):
-                            if (k == -1 or k == u) and not touched[u]:
-                                touched[u] = True
-                                tlist[nt] = u
-                                nt += 1
+                        if k != b:  # a moved (alone, or both apart)
+                            nt = _touch(a, touched, tlist, nt)
+                        if k != a:
+                            nt = _touch(b, touched, tlist, nt)
                         ex = pose[a, 0] - anchor_x
                         ey = pose[a, 1] - anchor_y
                         if (k == -1 or k == a) and ex * ex + ey * ey > slack * slack:

@@ -43,8 +43,9 @@ class PlannerStatus:
     settling), solved, failed (``reason`` says why, in one line; also a run that hit a cap).
     ``objects_at_goal`` of ``num_objects`` and ``cost`` of the latest observation;
     ``pushes_sent`` / ``pushes_done`` / ``pushes_aborted``; ``replans`` and ``repairs``;
-    ``last_replan_wall_s``: wall seconds the last decision took; ``unconfirmed``: TERMINAL
-    observations that the average of the following estimates did not confirm (``confirm_s``);
+    ``last_replan_wall_s``: wall seconds the last decision took; ``unconfirmed``: observations
+    within the goals' tolerances that the average of the following estimates did not confirm
+    (``confirm_s``);
     ``time_s``: when the status last changed (simulated seconds).
     """
 
@@ -106,7 +107,8 @@ class PushRecord:
 @dataclass(frozen=True)
 class LoopState:
     """The loop's abstract state. ``phase``: waiting (for the first full estimate), executing,
-    settling, confirming (averaging estimates of a TERMINAL observation), solved, failed.
+    settling, confirming (averaging the estimates after an observation within the goals'
+    tolerances), solved, failed.
     ``confirm``: while confirming, (start time s, sum of x, y, cos yaw, sin yaw per block
     (n, 4), frames averaged, time of the last frame s)."""
 
@@ -255,7 +257,8 @@ class PushLoop(LeafSystem):
         return self._apply(s, x, t, *self.decide(x, s.memory, aborted, t))
 
     def _confirm(self, s: LoopState, est: EstimatedPoses | None, t: float) -> LoopState:
-        """Average the estimates of a TERMINAL observation for ``confirm_s``; then solved, or go on."""
+        """Average the estimates for ``confirm_s`` after an observation within the goals' tolerances;
+        then solved, or go on from the average."""
         t0, total, n, last = s.confirm
         if est is not None and est.time_s > last + 1e-9:
             x, problem = self._observe(est, t)
