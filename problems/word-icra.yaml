@@ -8,7 +8,9 @@
 # one block lower than the one before), centred. The blocks start pre-sorted by colour:
 # each colour at random in its own quadrant of the inner region. The paper ran the
 # epsilon-greedy policy (greedy probability 0.9999, d_g 100 mm, d_r 25 mm) for up to 30
-# minutes on the robot; 120 s is our planning budget.
+# minutes on the robot; 120 s is our planning budget. Our addition: greedy steps take the
+# best of 4 sampled pushes (greedy_candidates: 4): about 30% fewer pushes than the paper's
+# first improving one, same success (benchmarks/plan_length.md).
 # Packing factor 32 * 25.4^2 / (380 * 270) = 0.20.
 name: word-icra
 description: Arrange 9 blue I, 6 yellow c, 10 red R, 7 green a into the word IcRa on a diagonal baseline
@@ -109,3 +111,4 @@ planner:
   greedy_probability: 0.9999
   rho0: 1.7
   time_limit_s: 120.0
+  greedy_candidates: 4
