@@ -82,7 +82,7 @@ def hardware_sim(tmp_path):
         out = tmp_path / f"sim_{k}.json"
         log = open(tmp_path / f"sim_{k}.log", "w+")
         proc = subprocess.Popen(_rearrange("hardware-sim", target, "--lcm-url", _url(k), "--out", str(out), *extra),
-                                stdout=log, stderr=subprocess.STDOUT, text=True, env=ENV)
+                                stdout=log, stderr=subprocess.STDOUT, text=True, env=ENV, preexec_fn=default_sigint)
         procs.append((proc, log))
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline:
