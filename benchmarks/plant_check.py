@@ -43,11 +43,9 @@ from types import SimpleNamespace
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import push_cycle  # noqa: E402  (the plan and the scenario overrides)
-import sim_speed  # noqa: E402  (the machine description)
+import sim_speed  # noqa: E402  (the machine description, the plant settings)
+from rearrange_drake.core.files import write_json_atomic  # noqa: E402
 
-KEYS = {"time_step": "plant_config.time_step", "approximation": "plant_config.discrete_contact_approximation",
-        "table": "table.contact_shape", "block_shape": "block.collision_shape",
-        "trim": "block.collision_height_trim_m"}
 DEFAULT = "default"
 
 
@@ -65,11 +63,8 @@ class Station:
         from rearrange_drake.robot.station_spec import ResolveStationSpec
         from rearrange_drake.robot.systems.plan_player import steps_from_plan
 
-        for key in setting:
-            if key not in KEYS:
-                raise SystemExit(f"plant_check: --setting key {key!r} unknown (keys: {', '.join(KEYS)})")
-        sets = [f"{KEYS[k]}={json.dumps(v)}" for k, v in setting.items()]
-        plan, _, sc, task = push_cycle._setup(SimpleNamespace(plan=plan_path, scenario=scenario, set=sets))
+        plan, _, sc, task = push_cycle._setup(SimpleNamespace(plan=plan_path, scenario=scenario, set=[]))
+        sim_speed.apply_setting(sc, setting)
         plan = dict(plan, pushes=plan["pushes"][:n])
         self.steps = steps_from_plan(plan)
         self.n = len(self.steps)
@@ -132,13 +127,6 @@ def _moved_diff(p: dict, a: dict, b: dict):
     start, pa, pb = np.asarray(p["start_q"])[:, 4:6], np.asarray(a["poses"])[:, :2], np.asarray(b["poses"])[:, :2]
     moved = np.hypot(*(pa - start).T) > 1e-3
     return float(1e3 * np.hypot(*(pa - pb)[moved].T).mean()) if moved.any() else None
-
-
-def _save(path: str, out: dict) -> None:
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=None, separators=(",", ":"))
-    os.replace(tmp, path)
 
 
 def summarize(out: dict) -> dict:
@@ -264,7 +252,7 @@ def main(argv=None) -> int:
                 print(f"push {k} {name}: {r['outcome']}, {r['sim_s']:.2f} s sim, {r['cpu_s']:.1f} CPU s; "
                       f"vs default {d['mean_mm']:.3f} / {d['max_mm']:.3f} mm", flush=True)
                 out["summary"] = summarize(out)
-                _save(args.json, out)
+                write_json_atomic(out, args.json)
         if k + 1 == min(args.repeat + 1, n):  # the reruns come after later pushes used the diagram
             for j in range(min(args.repeat, n)):
                 q = out["pushes"][j]
@@ -275,11 +263,11 @@ def main(argv=None) -> int:
                           f"{d['max_mm']:.6f} mm, bitwise equal {q['repeat']['q'] == q['runs'][DEFAULT]['q']}",
                           flush=True)
                     out["summary"] = summarize(out)
-                    _save(args.json, out)
+                    write_json_atomic(out, args.json)
     out["summary"] = summarize(out)
     out["this_process"] = {"wall_s": time.perf_counter() - wall0, "cpu_s": time.process_time() - cpu0,
                            "load_average_end": os.getloadavg()}
-    _save(args.json, out)
+    write_json_atomic(out, args.json)
     print("\n" + table(out) + "\n\n" + per_push_table(out))
     return 0
 

@@ -50,6 +50,25 @@ import tempfile
 import time
 
 SIZES = (8, 32, 100)
+SETTING_FIELDS = {"time_step": "plant_config.time_step",
+                  "approximation": "plant_config.discrete_contact_approximation",
+                  "table": "table.contact_shape", "block_shape": "block.collision_shape",
+                  "trim": "block.collision_height_trim_m"}
+"""The keys of a ``--setting`` object and the scenario field each one sets."""
+
+
+def apply_setting(scenario, setting: dict) -> None:
+    """Set the scenario fields that ``setting`` names (see :data:`SETTING_FIELDS`); numbers as floats."""
+    for key, value in setting.items():
+        if key not in SETTING_FIELDS:
+            raise SystemExit(f"--setting key {key!r} unknown (keys: {', '.join(SETTING_FIELDS)})")
+        *head, last = SETTING_FIELDS[key].split(".")
+        obj = scenario
+        for name in head:
+            obj = getattr(obj, name)
+        setattr(obj, last, float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else value)
+
+
 SWEEP = ({"time_step": 0.001}, {"time_step": 0.004}, {"approximation": "sap"}, {"approximation": "similar"},
          {"table": "box"}, {"trim": 0.0}, {"block_shape": "convex"}, {"time_step": 0.004, "trim": 0.0})
 """Settings tried for 32 blocks with ``--sweep`` (each against the defaults)."""
@@ -85,16 +104,7 @@ def run_one(n: int, arm: str, sim_s: float, setting: dict) -> dict:
     scenario = LoadScenario(filename="sorting-32")  # default settings; the problem is replaced below
     scenario.problem = _problem_for(n)
     scenario.meters_per_unit = None
-    if "time_step" in setting:
-        scenario.plant_config.time_step = float(setting["time_step"])
-    if "approximation" in setting:
-        scenario.plant_config.discrete_contact_approximation = setting["approximation"]
-    if "table" in setting:
-        scenario.table.contact_shape = setting["table"]
-    if "block_shape" in setting:
-        scenario.block.collision_shape = setting["block_shape"]
-    if "trim" in setting:
-        scenario.block.collision_height_trim_m = float(setting["trim"])
+    apply_setting(scenario, setting)
     if arm == "pushing":
         return _run_pushing(n, scenario, setting)
     t_build = time.perf_counter()
@@ -208,11 +218,7 @@ def profile_push(setting: dict, window_s: float = 0.4) -> dict:
     from rearrange_drake.robot.station_spec import ResolveStationSpec
 
     sc = LoadScenario(filename="sorting-32")
-    sc.plant_config.time_step = float(setting.get("time_step", sc.plant_config.time_step))
-    sc.block.collision_height_trim_m = float(setting.get("trim", sc.block.collision_height_trim_m))
-    sc.block.collision_shape = setting.get("block_shape", sc.block.collision_shape)
-    sc.plant_config.discrete_contact_approximation = setting.get("approximation",
-                                                                 sc.plant_config.discrete_contact_approximation)
+    apply_setting(sc, setting)
     spec = ResolveStationSpec(sc)
     mpu = spec.meters_per_unit
     (x, y), (dx, dy), d = PUSHES[0]
