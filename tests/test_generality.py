@@ -161,3 +161,52 @@ def test_word_problems_get_a_time_limit_that_grows_with_the_word():
     long = make_word_problem("HELLO WORLD 2026", workspace_mm=(2400.0, 900.0))
     n = sum(c["count"] for c in long["blocks"]["classes"])
     assert n > 128 and long["planner"]["time_limit_s"] == word_time_limit_s(n) > 120
+
+
+def _stuck_plan(kick_after_steps, max_iterations=20000):
+    """singulate-2-corners seed 3: ILS reaches 32/33 within a few hundred steps and then stalls
+    (the last block sits outside a full region; seen in the suite campaign)."""
+    problem = load_problem(str(SUITE / "singulate-2-corners.yaml"))
+    task = problem.make_task(3)
+    params = replace(problem.planner, kick_after_steps=kick_after_steps, shorten_time_s=0.0)
+    planner = Planner(task, params=params)
+    return planner, planner.plan(seed=3, time_limit_s=600, max_iterations=max_iterations)
+
+
+def test_kicks_get_ils_out_of_a_stall_and_keep_a_plan_that_replays():
+    _, plain = _stuck_plan(0)
+    planner, kicked = _stuck_plan(3000)
+    costs = [c for _, c, _, _ in plain.trace]
+    assert not plain.solved and all(b <= a + 1e-9 for a, b in zip(costs, costs[1:]))  # the paper's ILS never goes up
+    assert kicked.solved
+    kicked_costs = [c for _, c, _, _ in kicked.trace]
+    assert any(b > a for a, b in zip(kicked_costs, kicked_costs[1:]))  # a kick was taken, whatever it cost
+    # the plan kept (branches cut back included) replays from the initial state to its final state
+    from rearrange_drake.core.planning.shorten import resimulate
+    replay = resimulate(planner.engine, planner.engine.goals, kicked.initial_state, kicked.steps, stop_at_terminal=False)
+    assert len(replay) == len(kicked.steps)
+    np.testing.assert_allclose(replay[-1].state, kicked.final_state, atol=1e-9)
+
+
+def test_a_stalled_search_with_kicks_returns_its_best_plan():
+    _, out = _stuck_plan(500, max_iterations=4000)
+    assert not out.solved
+    assert out.cost <= min(c for _, c, _, _ in out.trace) + 1e-9
+
+
+def test_kick_after_steps_is_checked():
+    with pytest.raises(ProblemError, match="kick_after_steps"):
+        _free_block_problem_with(kick_after_steps=-1)
+    assert _free_block_problem_with(kick_after_steps=0).planner.kick_after_steps == 0
+    assert load_problem(str(SUITE / "separate-4x4.yaml")).planner.kick_after_steps == 0  # off unless a file sets it
+
+
+def _free_block_problem_with(**planner):
+    data = {"name": "free", "units": {"length": "unit", "meters_per_unit": 0.00635, "angle": "deg"},
+            "workspace": {"size": [40, 40], "out_of_bounds": 2}, "pusher": {"shape": "fence", "length": 3, "thickness": 0.5},
+            "blocks": {"size": [4, 4], "classes": [{"name": "grey", "count": 1}]},
+            "initial": {"poses": [[-10, 0, 0]]},
+            "goals": [{"blocks": {"ids": [0]}, "type": "euclidean", "points": [[10, 0, 0]], "weights": [1, 1, 0],
+                       "tolerance": 0.5}],
+            "planner": {"time_limit_s": 5, **planner}}
+    return parse_problem(data)

@@ -107,3 +107,35 @@ def test_return_home_is_still_selectable():
     traj = planner.plan_push(0.0, np.asarray(am.DEFAULT_HOME_POSITIONS_RAD), (0.0, -0.05), (1.0, 0.0), 0.05)
     assert traj.phases[-1][0] == "home"
     np.testing.assert_allclose(traj.end_positions_rad, am.DEFAULT_HOME_POSITIONS_RAD, atol=1e-12)
+
+
+def test_a_push_line_that_would_leave_the_ik_branch_is_refused_and_the_other_face_pushes():
+    """Sorting-32, seed 0, push 9 of a closed-loop run: from this posture (joint 7 at its
+    175 deg limit) the face with the quicker transit cannot follow the push line on its IK
+    branch; the IK solved the knot on another branch, the command jumped 4 rad in joint 7 in
+    one knot, and the fence swept the table at metres per second, throwing a block 10 m. That
+    line is refused now, and the other face pushes, continuously."""
+    from rearrange_drake.commands.targets import load_target
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
+    from rearrange_drake.robot.systems.push_motion import MAX_KNOT_STEP_RAD, PushPlanError
+
+    spec = ResolveStationSpec(load_target("sorting-32"))
+    mp = PushMotionPlanner(MakeArmControllerPlant(spec), PushControllerParams.from_spec(spec))
+    p = mp.params
+    q = np.array([0.608, 1.2642, -1.8487, -1.3938, 1.3039, 1.8866, 3.0543])
+    start, d, distance = np.array([0.144875, 0.043603]), np.array([-1.0, 0.0]), 0.1
+    far = start - p.fence_thickness_m / 2 * d  # the tip frame on the far face, facing yaw 0
+    q_above = mp.solve_ik([far[0], far[1], p.safe_height_m], 0.0, q, "test")
+    assert mp.joint_move(q, q_above)[0][-1] < 0.5  # the quicker transit (the other face: 1.4 s)
+    with pytest.raises(PushPlanError, match="leaves the arm's IK branch") as e:
+        mp._push_lines(far, 0.0, q_above, d, distance)
+    assert e.value.fault == "unreachable"
+    traj = mp.plan_push(0.0, q, start, d, distance)
+    for phase in ("descend", "push", "lift"):
+        t0, t1 = traj.phase_interval(phase)
+        ts = np.asarray(traj.positions.get_segment_times())
+        qs = np.array([traj.value(t).ravel() for t in ts[(ts >= t0 - 1e-12) & (ts <= t1 + 1e-12)]])
+        assert np.abs(np.diff(qs, axis=0)).max() <= MAX_KNOT_STEP_RAD, phase
+    t0, _ = traj.phase_interval("push")
+    X = mp.tip_pose(traj.value(t0))
+    np.testing.assert_allclose(X.translation()[:2], start + p.fence_thickness_m / 2 * d, atol=1e-4)  # the near face

@@ -134,10 +134,15 @@ class PlannerParams:
     # out-of-bounds band: the paper's purpose for it) or "workspace" (blocks may enter
     # the band too); see surrogate.base.block_bounds
     block_region: str = "inner"
+    # ILS only: after this many policy steps without a lower cost, perturb the best plan found
+    # (a local search whose annealing starts from KICK_RHO_FACTOR times rho0, accepted whatever it
+    # costs) and go on from there; a branch that stalls this long without beating the best is
+    # dropped and the best is perturbed again (0: never, the paper's ILS)
+    kick_after_steps: int = 0
 
 
 _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
-INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_candidates")
+INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_candidates", "kick_after_steps")
 """The :class:`PlannerParams` fields that are integers (the other numbers are floats)."""
 PUSH_OBSTACLES = ("none", "free", "all")
 BOOL_PLANNER_FIELDS = ("clear_shapes",)
@@ -164,10 +169,11 @@ def check_planner_value(key: str, value: Any) -> None:
     number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if key in INTEGER_PLANNER_FIELDS:
         top = MAX_GREEDY_CANDIDATES if key in ("greedy_candidates", "shorten_candidates") else None
-        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1
+        low = 0 if key == "kick_after_steps" else 1
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= low
                 and (top is None or value <= top)):
             bound = f" and <= {top}" if top else ""
-            raise ValueError(f"must be an integer >= 1{bound}, got {excerpt(value)}")
+            raise ValueError(f"must be an integer >= {low}{bound}, got {excerpt(value)}")
     elif key == "greedy_probability":
         if not (number and 0.0 <= value <= 1.0):
             raise ValueError(f"must be a number in [0, 1], got {excerpt(value)}")

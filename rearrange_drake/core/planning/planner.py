@@ -111,7 +111,8 @@ class Planner:
             return iterated_local_search(policy, x0, rng, rho0=self.params.rho0,
                                          local_search_steps=self.params.local_search_steps, time_limit_s=time_limit_s,
                                          max_iterations=max_iterations, progress=progress,
-                                         keep_states=keep_states, warm_start=warm_start)
+                                         keep_states=keep_states, warm_start=warm_start,
+                                         kick_after_steps=self.params.kick_after_steps)
         return epsilon_greedy(policy, x0, rng, greedy_probability=self.params.greedy_probability,
                               time_limit_s=time_limit_s, max_iterations=max_iterations, progress=progress,
                               keep_states=keep_states, warm_start=warm_start)

@@ -70,6 +70,14 @@ class _Clock:
             self.progress(SearchProgress(now, cost, at_goal, pushes, self.iterations))
 
 
+@dataclass(frozen=True)
+class _PlanMark:
+    num_steps: int
+    x: np.ndarray
+    cost: float
+    at_goal: int
+
+
 class _Plan:
     """The plan being built: pushes so far, the state they reach, its cost and trace.
 
@@ -102,6 +110,17 @@ class _Plan:
             self.trace.append((t, self.cost, at_goal, len(self.steps)))
         self.at_goal = at_goal
         self.solved = at_goal == self.goals.num_constrained
+
+    def snapshot(self) -> "_PlanMark":
+        """Where the plan is now, to :meth:`restore` later (the steps are only appended to)."""
+        return _PlanMark(len(self.steps), self.x, self.cost, self.at_goal)
+
+    def restore(self, mark: "_PlanMark", clock: _Clock) -> None:
+        """Cut the plan back to ``mark`` (taken earlier by :meth:`snapshot`)."""
+        del self.steps[mark.num_steps:]
+        self.x, self.cost, self.at_goal = mark.x, mark.cost, mark.at_goal
+        self.solved = self.at_goal == self.goals.num_constrained
+        self.trace.append((clock.elapsed(), self.cost, self.at_goal, len(self.steps)))
 
     def outcome(self, clock: _Clock) -> SearchOutcome:
         clock.report(self.cost, self.at_goal, len(self.steps), force=True)
@@ -151,22 +170,55 @@ def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rn
     return out, x, c, False
 
 
+KICK_RHO_FACTOR = 4.0
+"""How much more random a kick is than a local search: its annealing starts from this times rho0
+(with rho0 = 1.7, about three random pushes in its first 20 steps instead of one)."""
+KICK_GAIN = 1e-3
+"""What counts as progress for ``kick_after_steps``: one more object at goal, or the cost down
+by this fraction since the last progress (the many tiny gains of a stuck search do not count)."""
+
+
 def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                           rho0: float, local_search_steps: int, time_limit_s: float | None,
                           max_iterations: int | None = None,
                           progress: ProgressFn | None = None, keep_states: bool = True,
-                          warm_start: list[PlanStep] | None = None) -> SearchOutcome:
+                          warm_start: list[PlanStep] | None = None, kick_after_steps: int = 0) -> SearchOutcome:
     """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
     (or reach TERMINAL); repeat from the end of the kept sequence. ``warm_start``: pushes
-    from ``state`` (e.g. the rest of an earlier plan, re-simulated) kept as the first sequence."""
+    from ``state`` (e.g. the rest of an earlier plan, re-simulated) kept as the first sequence.
+
+    ``kick_after_steps`` > 0 (not in the paper): after that many policy steps without progress
+    (:data:`KICK_GAIN`), a *kick* (a local search :data:`KICK_RHO_FACTOR` times more random) is appended
+    whatever it costs, and the search goes on from its end; a branch that stalls as long
+    without beating the best plan is cut back to the best and kicked again. The plan returned
+    is the best found (TERMINAL, else the lowest cost)."""
     clock = _Clock(time_limit_s, max_iterations, progress)
     plan = _Plan(policy.goals, state, keep_states=keep_states)
     if warm_start:
         plan.extend(list(warm_start), clock)
+    best = plan.snapshot()
+    last_gain, gain_ref = clock.iterations, plan.snapshot()
     while not plan.solved and not clock.out_of_budget():
         seg, _, cs, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps, rho0=rho0,
                                             clock=clock)
         if seg and (terminal or cs < plan.cost):
             plan.extend(seg, clock)
+            if plan.at_goal > gain_ref.at_goal or plan.cost < (1.0 - KICK_GAIN) * gain_ref.cost:
+                last_gain, gain_ref = clock.iterations, plan.snapshot()
+            if plan.solved or plan.cost < best.cost:
+                best = plan.snapshot()
+        if (kick_after_steps and not plan.solved and clock.iterations - last_gain >= kick_after_steps
+                and not clock.out_of_budget()):
+            if plan.cost >= best.cost:
+                plan.restore(best, clock)
+            kick, _, _, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps,
+                                                rho0=KICK_RHO_FACTOR * rho0, clock=clock)
+            if kick:
+                plan.extend(kick, clock)
+                if plan.solved or plan.cost < best.cost:
+                    best = plan.snapshot()
+            last_gain, gain_ref = clock.iterations, plan.snapshot()
         clock.report(plan.cost, plan.at_goal, len(plan.steps))
+    if not plan.solved and best.cost < plan.cost:
+        plan.restore(best, clock)
     return plan.outcome(clock)

@@ -52,6 +52,13 @@ PHASES = ("approach", "descend", "dwell", "push", "settle", "lift", "home", "hol
 MIN_KNOT_INTERVAL_S = 1e-9
 """Knots closer in time than this to the previous one are dropped (breaks must increase)."""
 
+MAX_KNOT_STEP_RAD = 0.2
+"""The most any joint may turn between two IK knots of a straight tip line (``knot_spacing_m``
+apart, 5 mm by default; measured on the Sorting-32 runs' pushes, a continuous line turns a joint
+at most about 0.03 rad per knot). More means the IK left the arm's branch (e.g. joint 7 at its
+limit, solved again on the other side): between those two knots the arm would sweep the fence
+through the blocks at several metres per second, so the line is refused (``unreachable``)."""
+
 
 class PushPlanError(Exception):
     """A push cannot be planned: ``fault`` (a :data:`~.push_controller.FAULTS` name) and a
@@ -330,7 +337,13 @@ class PushMotionPlanner:
         for k in range(1, n + 1):
             s = L * k / n
             p = np.asarray(p0) + (np.asarray(p1) - np.asarray(p0)) * (s / L)
-            q = self.solve_ik(p, yaw_rad, q, what)
+            q_prev, q = q, self.solve_ik(p, yaw_rad, q, what)
+            step = np.abs(q - q_prev)
+            if step.max() > MAX_KNOT_STEP_RAD:
+                j = int(np.argmax(step))
+                raise PushPlanError("unreachable", f"the {what} line leaves the arm's IK branch at "
+                                    f"x={p[0]:.3f} y={p[1]:.3f} z={p[2]:.3f} m (joint {j + 1} would turn "
+                                    f"{step[j]:.2f} rad in {L / n * 1e3:.1f} mm)")
             ts.append(time_at(s))
             qs.append(q)
         ts, qs = np.asarray(ts), np.asarray(qs)
@@ -356,12 +369,14 @@ class PushMotionPlanner:
         The fence is symmetric, so either of its faces can push: the planner takes the one
         (pusher_tip yaw = push yaw, or push yaw + pi with the tip frame on the far face)
         whose pre-push posture is nearer the current one in joint time (the joint-space
-        transit's duration), which halves the worst joint 7 swing."""
+        transit's duration), which halves the worst joint 7 swing, or the other one where the
+        first's descent, push or lift would leave the arm's IK branch (:data:`MAX_KNOT_STEP_RAD`;
+        ``unreachable`` if both would)."""
         p = self.params
         d = np.asarray(direction, float)
         yaw = math.atan2(d[1], d[0])
         face0 = np.asarray(start_xy_m, float) + p.fence_thickness_m / 2 * d
-        best = None
+        options, err = [], None
         for flip in (False, True):
             tip0 = face0 - (p.fence_thickness_m * d if flip else 0.0)
             above = np.array([tip0[0], tip0[1], p.safe_height_m])
@@ -371,24 +386,19 @@ class PushMotionPlanner:
             except PushPlanError as e:
                 err = e
                 continue
-            cost = float(self.joint_move(q_now, qa)[0][-1])  # the transit's duration (s)
-            if best is None or cost < best[0]:
-                best = (cost, tip0, y, qa)
-        if best is None:
+            options.append((float(self.joint_move(q_now, qa)[0][-1]), flip, tip0, y, qa))  # transit time (s)
+        # the face with the quicker transit first; the other if the first's lines leave its IK branch
+        for _, _, tip0, yaw, q_above in sorted(options, key=lambda o: (o[0], o[1])):
+            try:
+                lines = self._push_lines(tip0, yaw, q_above, d, distance_m)
+            except PushPlanError as e:
+                err = e
+                continue
+            break
+        else:
             raise err
-        _, tip0, yaw, q_above = best
-        tip1 = tip0 + distance_m * d
-        above = np.array([tip0[0], tip0[1], p.safe_height_m])
-        down = np.array([tip0[0], tip0[1], p.push_height_m])
-        end = np.array([tip1[0], tip1[1], p.push_height_m])
-        end_up = np.array([tip1[0], tip1[1], p.safe_height_m])
-        q_down = self.solve_ik(down, yaw, q_above, "pre-push pose at push height")
-        dt_push, q_push = self.line(q_down, down, end, yaw, p.speed_m_per_s, "push")
-        dt_lift, q_lift = self.line(q_push[-1], end, end_up, yaw, p.lift_speed_m_per_s, "lift",
-                                    p.vertical_accel_m_per_s2, joint_limited=True)
+        (above, dt_desc, q_desc), (dt_push, q_push), (dt_lift, q_lift) = lines
         pieces = [("approach",) + self.transit(q_now, q_above, p.transit_speed_m_per_s)]
-        dt_desc, q_desc = self.line(q_above, above, down, yaw, p.descent_speed_m_per_s, "descent",
-                                    p.vertical_accel_m_per_s2, joint_limited=True)
         pieces.append(("descend", dt_desc, q_desc))
         pieces.append(("dwell", np.array([p.dwell_s]), q_desc[-1:].copy()))
         pieces.append(("push", dt_push, q_push))
@@ -397,6 +407,22 @@ class PushMotionPlanner:
         if p.return_home:
             pieces.append(("home",) + self.transit(q_lift[-1], self.home_positions_rad, p.transit_speed_m_per_s))
         return AssembleTrajectory(t0_s, q_now, pieces)
+
+    def _push_lines(self, tip0, yaw, q_above, d, distance_m: float):
+        """Descent, push and lift lines for the fence tip starting at ``tip0`` (xy, m) facing
+        ``yaw``: ((above, durations, knots), (durations, knots), (durations, knots))."""
+        p = self.params
+        tip1 = tip0 + distance_m * d
+        above = np.array([tip0[0], tip0[1], p.safe_height_m])
+        down = np.array([tip0[0], tip0[1], p.push_height_m])
+        end = np.array([tip1[0], tip1[1], p.push_height_m])
+        end_up = np.array([tip1[0], tip1[1], p.safe_height_m])
+        dt_desc, q_desc = self.line(q_above, above, down, yaw, p.descent_speed_m_per_s, "descent",
+                                    p.vertical_accel_m_per_s2, joint_limited=True)
+        dt_push, q_push = self.line(q_desc[-1], down, end, yaw, p.speed_m_per_s, "push")
+        dt_lift, q_lift = self.line(q_push[-1], end, end_up, yaw, p.lift_speed_m_per_s, "lift",
+                                    p.vertical_accel_m_per_s2, joint_limited=True)
+        return (above, dt_desc, q_desc), (dt_push, q_push), (dt_lift, q_lift)
 
     def plan_lift_and_home(self, t0_s: float, q_now, then_home: bool) -> PushTrajectory:
         """Lift straight up to the safe height from ``q_now`` at ``t0_s`` (skipped if IK fails),
