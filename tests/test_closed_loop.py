@@ -441,6 +441,10 @@ def test_a_cube_rolled_onto_a_side_or_upside_down_is_listed_as_not_flat():
     ht = np.array([[0.01265, 0.0, 0.0], [0.0127, 0.0, 90.0], [0.01265, 0.0, 180.0], [0.01265, 0.4, 0.4]])
     assert add_heights_tilts(rows, ht) == [1, 2]
     assert [r["roll_deg"] for r in rows] == [0.0, 90.0, 180.0, 0.4]
+    from rearrange_drake.robot.execution import not_flat_ids
+
+    assert not_flat_ids(ht) == [1, 2]
+    assert not_flat_ids(np.array([[0.0127, 0.0], [0.0127, 30.0], [0.02, 0.0]])) == [1, 2]  # tilted; lifted
 
 
 def test_replan_settings_are_checked():

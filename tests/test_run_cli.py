@@ -90,6 +90,7 @@ def test_a_tiny_run_writes_the_run_log(tmp_path, capsys):
     for b in blocks:
         assert b["at_goal"] is True and 0 <= b["position_error_mm"] <= 35.0 and b["yaw_error_deg"] is None
     assert log["goal_position_error_mm"]["max"] == max(b["position_error_mm"] for b in blocks)
+    assert log["not_flat_events"] == [] and log["blocks_not_flat"] == []  # nothing tipped or rolled, push by push
 
 
 def test_a_too_small_time_cap_exits_1_with_the_reason(tmp_path, capsys):

@@ -142,16 +142,38 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
         if args.record is not None:
             viz.StartRecording(bool(args.meshcat))
 
+    from ..robot.execution import RunOutcome, block_heights_tilts, not_flat_ids
+
+    # when blocks stop lying flat (tipped, rolled onto a side, lifted), after which push: from the
+    # simulator's true poses (not on hardware), so that a run log says which push did it
+    tracks_flat = block_heights_tilts(diagram, simulator.get_context()) is not None
+    flat_events: list[dict] = []
+    not_flat_before: list[int] = []
+
+    def report(outcome_like) -> dict:
+        log = run_report(spec, outcome_like, header=header)
+        if tracks_flat:
+            log["not_flat_events"] = list(flat_events)
+        return log
+
     def write(outcome_like):
         if args.out is not None:
-            write_json_atomic(run_report(spec, outcome_like, header=header), args.out)
-
-    from ..robot.execution import RunOutcome
+            write_json_atomic(report(outcome_like), args.out)
 
     wall0 = time.perf_counter()
 
     def on_push(loop):
-        write(RunOutcome(loop.status, loop, None, simulator.get_context().get_time(), time.perf_counter() - wall0))
+        nonlocal not_flat_before
+        t = simulator.get_context().get_time()
+        if tracks_flat:
+            now = not_flat_ids(block_heights_tilts(diagram, simulator.get_context()))
+            if now != not_flat_before:
+                last = max((r.index for r in loop.records if r.finished), default=None)
+                flat_events.append({"after_push": last, "t_s": round(t, 3),
+                                    "newly_not_flat": sorted(set(now) - set(not_flat_before)),
+                                    "flat_again": sorted(set(not_flat_before) - set(now))})
+                not_flat_before = now
+        write(RunOutcome(loop.status, loop, None, t, time.perf_counter() - wall0))
 
     progress = ProgressLine(sys.stderr, enabled=not args.quiet)
     try:
@@ -159,7 +181,7 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
                                         on_push=on_push, on_progress=progress)
     finally:
         progress.close()
-    log = run_report(spec, outcome, header=header)
+    log = report(outcome)
     if extend is not None:
         extend(log, outcome, diagram, simulator.get_context())
     if args.out is not None:

@@ -147,24 +147,28 @@ def block_heights_tilts(diagram, context) -> np.ndarray | None:
     return poses.heights_and_tilts(poses.GetMyContextFromRoot(context))
 
 
+def not_flat_ids(heights_tilts: np.ndarray) -> list[int]:
+    """Indices of the blocks not lying flat on their bottom face in an (n, 2 or 3) array of
+    heights (m), tilts and rolls (deg): the rule of :func:`add_heights_tilts`."""
+    ht = np.asarray(heights_tilts, dtype=float)
+    z = np.median(ht[:, 0])
+    roll = ht[:, 2] if ht.shape[1] > 2 else np.zeros(len(ht))
+    bad = (ht[:, 1] > NOT_FLAT_TILT_DEG) | (np.abs(ht[:, 0] - z) > NOT_FLAT_HEIGHT_M) | (roll > NOT_FLAT_TILT_DEG)
+    return [int(i) for i in np.flatnonzero(bad)]
+
+
 def add_heights_tilts(rows: list[dict], heights_tilts: np.ndarray) -> list[int]:
     """Add ``height_m``, ``tilt_deg`` and (given a third column) ``roll_deg`` to each of ``rows``
     (:func:`block_goal_errors`); returns the ids of the blocks not lying flat on their bottom
     face: tilted more than NOT_FLAT_TILT_DEG, more than NOT_FLAT_HEIGHT_M off the blocks'
     median height, or rolled more than NOT_FLAT_TILT_DEG (onto a side, or upside down)."""
     ht = np.asarray(heights_tilts, dtype=float)
-    z = np.median(ht[:, 0])
-    not_flat = []
     for row, v in zip(rows, ht):
-        h, tilt = v[0], v[1]
-        roll = v[2] if len(v) > 2 else 0.0
-        row["height_m"] = _num(h, 5)
-        row["tilt_deg"] = _num(tilt, 2)
+        row["height_m"] = _num(v[0], 5)
+        row["tilt_deg"] = _num(v[1], 2)
         if len(v) > 2:
-            row["roll_deg"] = _num(roll, 1)
-        if tilt > NOT_FLAT_TILT_DEG or abs(h - z) > NOT_FLAT_HEIGHT_M or roll > NOT_FLAT_TILT_DEG:
-            not_flat.append(row["id"])
-    return not_flat
+            row["roll_deg"] = _num(v[2], 1)
+    return [rows[i]["id"] for i in not_flat_ids(ht)]
 
 
 def run_report(spec, outcome: RunOutcome, *, header: dict) -> dict:

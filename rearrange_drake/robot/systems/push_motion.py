@@ -459,5 +459,5 @@ class PushMotionPlanner:
         return start, distance, lift.then(again)
 
 
-__all__ = ["AssembleTrajectory", "CheckFenceOnTable", "MIN_KNOT_INTERVAL_S", "PHASES", "PushMotionPlanner",
+__all__ = ["AssembleTrajectory", "CheckFenceOnTable", "MAX_KNOT_STEP_RAD", "MIN_KNOT_INTERVAL_S", "PHASES", "PushMotionPlanner",
            "JointRateScale", "JointTrapezoidMove", "PushPlanError", "PushTrajectory", "TrapezoidalTimes"]
