@@ -54,8 +54,8 @@ MIN_KNOT_INTERVAL_S = 1e-9
 
 MAX_KNOT_STEP_RAD = 0.2
 """The most any joint may turn between two IK knots of a straight tip line (``knot_spacing_m``
-apart, 5 mm by default; measured on the Sorting-32 runs' pushes, a continuous line turns a joint
-at most about 0.03 rad per knot). More means the IK left the arm's branch (e.g. joint 7 at its
+apart, 5 mm by default; replanning five Sorting-32 runs' pushes, ``benchmarks/ik_continuity.py``,
+a continuous line turns a joint at most 0.038 rad per knot). More means the IK left the arm's branch (e.g. joint 7 at its
 limit, solved again on the other side): between those two knots the arm would sweep the fence
 through the blocks at several metres per second, so the line is refused (``unreachable``)."""
 
