@@ -130,12 +130,39 @@ def test_a_push_line_that_would_leave_the_ik_branch_is_refused_and_the_other_fac
     with pytest.raises(PushPlanError, match="leaves the arm's IK branch") as e:
         mp._push_lines(far, 0.0, q_above, d, distance)
     assert e.value.fault == "unreachable"
+    # the other face pushes: continuous lines, and a transit (through the home posture here) that
+    # keeps the fence above the safe height less transit_dip_m
     traj = mp.plan_push(0.0, q, start, d, distance)
     for phase in ("descend", "push", "lift"):
         t0, t1 = traj.phase_interval(phase)
         ts = np.asarray(traj.positions.get_segment_times())
         qs = np.array([traj.value(t).ravel() for t in ts[(ts >= t0 - 1e-12) & (ts <= t1 + 1e-12)]])
         assert np.abs(np.diff(qs, axis=0)).max() <= MAX_KNOT_STEP_RAD, phase
+    t0, t1 = traj.phase_interval("approach")
+    assert min(mp.tip_pose(traj.value(t)).translation()[2] for t in np.linspace(t0, t1, 400)) >= \
+        p.safe_height_m - p.transit_dip_m - 1e-3
     t0, _ = traj.phase_interval("push")
-    X = mp.tip_pose(traj.value(t0))
-    np.testing.assert_allclose(X.translation()[:2], start + p.fence_thickness_m / 2 * d, atol=1e-4)  # the near face
+    np.testing.assert_allclose(mp.tip_pose(traj.value(t0)).translation()[:2], start + p.fence_thickness_m / 2 * d,
+                               atol=1e-4)  # the near face
+
+
+def test_a_transit_never_takes_the_fence_down_into_the_blocks():
+    """Sorting-32, seed 2, push 95 of a closed-loop run: from this posture the direct transit dips,
+    and the one via point midway that used to fix that was never checked: its first leg took the
+    fence tip 22 mm below the table top across the cluster (a cube rolled). Now every leg of the
+    transit is checked and the whole approach stays above the safe height less transit_dip_m."""
+    from rearrange_drake.commands.targets import load_target
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
+
+    spec = ResolveStationSpec(load_target("sorting-32"))
+    mp = PushMotionPlanner(MakeArmControllerPlant(spec), PushControllerParams.from_spec(spec))
+    p = mp.params
+    q = np.array([-0.4844, 0.3354, 0.3261, -1.6266, -0.1142, 1.1985, -2.4891])
+    traj = mp.plan_push(0.0, q, (-0.133428, 0.028613), (0.0, -1.0), 0.049985)
+    t0, t1 = traj.phase_interval("approach")
+    lowest = min(mp.tip_pose(traj.value(t)).translation()[2] for t in np.linspace(t0, t1, 400))
+    assert lowest >= p.safe_height_m - p.transit_dip_m - 1e-3  # (linear interpolation between knots)
+    # the direct move from this posture does dip: the via point was needed
+    q_above = traj.value(t1).ravel()
+    direct = mp.joint_move(q, q_above)[1]
+    assert mp._lowest_tip(direct) < p.safe_height_m - p.transit_dip_m

@@ -18,7 +18,8 @@ height) and, optionally, home. Waypoints come from Drake's InverseKinematics
   :data:`~rearrange_drake.robot.arm_model.ACCELERATION_LIMITS_RAD_PER_S2`;
   :func:`JointTrapezoidMove`), no faster on average than ``transit_speed_m_per_s`` at the
   tip, and checked by forward kinematics to stay above the safe height less
-  ``transit_dip_m``, with a via point above the path where a sample dips below it.
+  ``transit_dip_m``, with a via point above the path where a sample dips below it (both legs
+  checked too: :data:`TRANSIT_VIA_RISES_M`).
 
 The knots are joined by Drake's ``PiecewisePolynomial.FirstOrderHold`` (linear interpolation
 between knots, constant before the first and after the last one); the named phases are kept
@@ -51,6 +52,12 @@ PHASES = ("approach", "descend", "dwell", "push", "settle", "lift", "home", "hol
 
 MIN_KNOT_INTERVAL_S = 1e-9
 """Knots closer in time than this to the previous one are dropped (breaks must increase)."""
+
+TRANSIT_VIA_RISES_M = (0.05, 0.10, 0.20, 0.40)
+"""Heights above the higher end of a transit at which :meth:`PushMotionPlanner.transit` tries a
+via point, in order, when the direct joint-space move would dip (measured on Sorting-32 run
+logs: the one 5 cm via point, unchecked before, took the fence down to 22 mm below the table
+top, through the blocks; see ``benchmarks/transit_check.py``)."""
 
 MAX_KNOT_STEP_RAD = 0.2
 """The most any joint may turn between two IK knots of a straight tip line (``knot_spacing_m``
@@ -302,22 +309,53 @@ class PushMotionPlanner:
 
     def transit(self, q0, q1, speed_m_per_s: float):
         """Joint-space transit q0 -> q1 (durations, knots), lasting at least the tip's
-        straight-line distance / ``speed_m_per_s``; if a sample would dip more than
-        ``transit_dip_m`` below the lower of the end heights and the safe height, it goes
-        through a via point 5 cm above the higher end, midway."""
+        straight-line distance / ``speed_m_per_s``. Every knot must keep the tip no lower than
+        ``transit_dip_m`` below the lower of the end heights and the safe height; where the
+        direct move dips below that, it goes through a via point midway, 5, 10, 20 or 40 cm
+        above the higher end (the first whose two legs both stay above), else up above the
+        start, across and down above the end at those heights, else the same through the home
+        posture, and raises
+        PushPlanError('unreachable') if none stays above."""
         p0, p1 = self.tip_pose(q0).translation(), self.tip_pose(q1).translation()
-        dt, knots = self.joint_move(q0, q1, float(np.linalg.norm(p1 - p0)) / speed_m_per_s)
         floor = min(p0[2], p1[2], self.params.safe_height_m) - self.params.transit_dip_m
-        zs = [self.tip_pose(q).translation()[2] for q in knots]
-        if min(zs) >= floor:
+        dt, knots = self.joint_move(q0, q1, float(np.linalg.norm(p1 - p0)) / speed_m_per_s)
+        if self._lowest_tip(knots) >= floor:
             return dt, knots
-        mid = 0.5 * (p0 + p1)
-        mid[2] = max(p0[2], p1[2]) + 0.05
         yaw = _yaw(self.tip_pose(q1))
-        qv = self.solve_ik(mid, yaw, q1, "transit via point")
-        dt_a, k_a = self.joint_move(q0, qv, float(np.linalg.norm(mid - p0)) / speed_m_per_s)
-        dt_b, k_b = self.joint_move(qv, q1, float(np.linalg.norm(p1 - mid)) / speed_m_per_s)
-        return np.concatenate([dt_a, dt_a[-1] + dt_b]), np.vstack([k_a, k_b])
+        for rise in TRANSIT_VIA_RISES_M:
+            mid = 0.5 * (p0 + p1)
+            mid[2] = max(p0[2], p1[2]) + rise
+            try:
+                qv = self.solve_ik(mid, yaw, q1, "transit via point")
+            except PushPlanError:
+                continue
+            dt_a, k_a = self.joint_move(q0, qv, float(np.linalg.norm(mid - p0)) / speed_m_per_s)
+            dt_b, k_b = self.joint_move(qv, q1, float(np.linalg.norm(p1 - mid)) / speed_m_per_s)
+            if min(self._lowest_tip(k_a), self._lowest_tip(k_b)) >= floor:
+                return np.concatenate([dt_a, dt_a[-1] + dt_b]), np.vstack([k_a, k_b])
+        for rise, home in [(r, False) for r in TRANSIT_VIA_RISES_M] + [(r, True) for r in TRANSIT_VIA_RISES_M]:
+            # up above the start, across (or through the home posture), down above the end
+            try:
+                v0 = self.solve_ik(p0 + [0.0, 0.0, rise], _yaw(self.tip_pose(q0)), q0, "transit via point")
+                v1 = self.solve_ik(p1 + [0.0, 0.0, rise], yaw, q1, "transit via point")
+            except PushPlanError:
+                continue
+            way = (q0, v0, self.home_positions_rad, v1, q1) if home else (q0, v0, v1, q1)
+            legs = [self.joint_move(a, b, float(np.linalg.norm(self.tip_pose(b).translation()
+                                                                - self.tip_pose(a).translation())) / speed_m_per_s)
+                    for a, b in zip(way[:-1], way[1:])]
+            if min(self._lowest_tip(k) for _, k in legs) >= floor:
+                t, dts = 0.0, []
+                for d, _ in legs:
+                    dts.append(t + d)
+                    t += d[-1]
+                return np.concatenate(dts), np.vstack([k for _, k in legs])
+        raise PushPlanError("unreachable", f"no transit from x={p0[0]:.3f} y={p0[1]:.3f} to x={p1[0]:.3f} "
+                            f"y={p1[1]:.3f} m keeps the fence above {floor:.3f} m")
+
+    def _lowest_tip(self, knots) -> float:
+        """The lowest tip height (m) over joint-space ``knots``."""
+        return min(self.tip_pose(q).translation()[2] for q in knots)
 
     def line(self, q_start, p0, p1, yaw_rad: float, speed_m_per_s: float, what: str,
              accel_m_per_s2: float | None = None, joint_limited: bool = False):
@@ -460,4 +498,4 @@ class PushMotionPlanner:
 
 
 __all__ = ["AssembleTrajectory", "CheckFenceOnTable", "MAX_KNOT_STEP_RAD", "MIN_KNOT_INTERVAL_S", "PHASES", "PushMotionPlanner",
-           "JointRateScale", "JointTrapezoidMove", "PushPlanError", "PushTrajectory", "TrapezoidalTimes"]
+           "JointRateScale", "JointTrapezoidMove", "TRANSIT_VIA_RISES_M", "PushPlanError", "PushTrajectory", "TrapezoidalTimes"]
