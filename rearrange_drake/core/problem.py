@@ -134,7 +134,7 @@ class PlannerParams:
     # out-of-bounds band: the paper's purpose for it) or "workspace" (blocks may enter
     # the band too); see surrogate.base.block_bounds
     block_region: str = "inner"
-    # ILS only: after this many policy steps without a lower cost, perturb the best plan found
+    # ILS only: after this many policy steps without progress (search.KICK_GAIN), perturb the best plan
     # (a local search whose annealing starts from KICK_RHO_FACTOR times rho0, accepted whatever it
     # costs) and go on from there; a branch that stalls this long without beating the best is
     # dropped and the best is perturbed again (0: never, the paper's ILS)

@@ -211,7 +211,7 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                 and not clock.out_of_budget()):
             if plan.cost >= best.cost:
                 plan.restore(best, clock)
-            kick, _, _, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps,
+            kick, _, _, _ = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps,
                                                 rho0=KICK_RHO_FACTOR * rho0, clock=clock)
             if kick:
                 plan.extend(kick, clock)

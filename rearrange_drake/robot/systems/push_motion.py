@@ -18,8 +18,8 @@ height) and, optionally, home. Waypoints come from Drake's InverseKinematics
   :data:`~rearrange_drake.robot.arm_model.ACCELERATION_LIMITS_RAD_PER_S2`;
   :func:`JointTrapezoidMove`), no faster on average than ``transit_speed_m_per_s`` at the
   tip, and checked by forward kinematics to stay above the safe height less
-  ``transit_dip_m``, with a via point above the path where a sample dips below it (both legs
-  checked too: :data:`TRANSIT_VIA_RISES_M`).
+  ``transit_dip_m``, through checked via points above the path where it would dip
+  (:data:`TRANSIT_VIA_RISES_M`).
 
 The knots are joined by Drake's ``PiecewisePolynomial.FirstOrderHold`` (linear interpolation
 between knots, constant before the first and after the last one); the named phases are kept
@@ -54,16 +54,16 @@ MIN_KNOT_INTERVAL_S = 1e-9
 """Knots closer in time than this to the previous one are dropped (breaks must increase)."""
 
 TRANSIT_VIA_RISES_M = (0.05, 0.10, 0.20, 0.40)
-"""Heights above the higher end of a transit at which :meth:`PushMotionPlanner.transit` tries a
-via point, in order, when the direct joint-space move would dip (measured on Sorting-32 run
-logs: the one 5 cm via point, unchecked before, took the fence down to 22 mm below the table
-top, through the blocks; see ``benchmarks/transit_check.py``)."""
+"""Heights above the higher end of a transit at which :meth:`PushMotionPlanner.transit` tries its
+via points, in order, when the direct joint-space move would dip. Before every leg was checked,
+one unchecked 5 cm via point took the fence down to 22-39 mm below the table top, through the
+blocks, on 16 of 244 approaches of two Sorting-32 run logs (``benchmarks/closed_loop.md``)."""
 
 MAX_KNOT_STEP_RAD = 0.2
 """The most any joint may turn between two IK knots of a straight tip line (``knot_spacing_m``
-apart, 5 mm by default; replanning five Sorting-32 runs' pushes, ``benchmarks/ik_continuity.py``,
-a continuous line turns a joint at most 0.038 rad per knot). More means the IK left the arm's branch (e.g. joint 7 at its
-limit, solved again on the other side): between those two knots the arm would sweep the fence
+apart, 5 mm by default; replanning five Sorting-32 runs' pushes with ``benchmarks/ik_continuity.py``,
+a continuous line turns a joint at most 0.038 rad per knot). More means the IK left the arm's
+branch (e.g. joint 7 at its limit, solved again on the other side): between those two knots the arm would sweep the fence
 through the blocks at several metres per second, so the line is refused (``unreachable``)."""
 
 
@@ -308,39 +308,30 @@ class PushMotionPlanner:
                                   min_duration_s=min_duration_s)
 
     def transit(self, q0, q1, speed_m_per_s: float):
-        """Joint-space transit q0 -> q1 (durations, knots), lasting at least the tip's
+        """Joint-space transit q0 -> q1 (durations, knots), each leg lasting at least the tip's
         straight-line distance / ``speed_m_per_s``. Every knot must keep the tip no lower than
-        ``transit_dip_m`` below the lower of the end heights and the safe height; where the
-        direct move dips below that, it goes through a via point midway, 5, 10, 20 or 40 cm
-        above the higher end (the first whose two legs both stay above), else up above the
-        start, across and down above the end at those heights, else the same through the home
-        posture, and raises
-        PushPlanError('unreachable') if none stays above."""
+        ``transit_dip_m`` below the lower of the end heights and the safe height. Where the
+        direct move dips below that, the first of these that stays above is taken, at each
+        rise of :data:`TRANSIT_VIA_RISES_M` above the higher end: a via point midway; up above
+        the start, across, down above the end; the same through the home posture. Raises
+        PushPlanError('unreachable') if none does."""
         p0, p1 = self.tip_pose(q0).translation(), self.tip_pose(q1).translation()
         floor = min(p0[2], p1[2], self.params.safe_height_m) - self.params.transit_dip_m
-        dt, knots = self.joint_move(q0, q1, float(np.linalg.norm(p1 - p0)) / speed_m_per_s)
-        if self._lowest_tip(knots) >= floor:
-            return dt, knots
-        yaw = _yaw(self.tip_pose(q1))
-        for rise in TRANSIT_VIA_RISES_M:
-            mid = 0.5 * (p0 + p1)
-            mid[2] = max(p0[2], p1[2]) + rise
+        yaw0, yaw1 = _yaw(self.tip_pose(q0)), _yaw(self.tip_pose(q1))
+        top = max(p0[2], p1[2])
+        mid = 0.5 * (p0 + p1)
+        # via points as (tip xyz, yaw, IK seed), None for the home posture; the direct move first
+        candidates = [[]]
+        candidates += [[(np.r_[mid[:2], top + r], yaw1, q1)] for r in TRANSIT_VIA_RISES_M]
+        for home in (False, True):
+            candidates += [[(p0 + [0.0, 0.0, r], yaw0, q0)] + ([None] if home else []) + [(p1 + [0.0, 0.0, r], yaw1, q1)]
+                           for r in TRANSIT_VIA_RISES_M]
+        for vias in candidates:
             try:
-                qv = self.solve_ik(mid, yaw, q1, "transit via point")
+                way = [q0] + [self.home_positions_rad if v is None else self.solve_ik(*v, "transit via point")
+                              for v in vias] + [q1]
             except PushPlanError:
                 continue
-            dt_a, k_a = self.joint_move(q0, qv, float(np.linalg.norm(mid - p0)) / speed_m_per_s)
-            dt_b, k_b = self.joint_move(qv, q1, float(np.linalg.norm(p1 - mid)) / speed_m_per_s)
-            if min(self._lowest_tip(k_a), self._lowest_tip(k_b)) >= floor:
-                return np.concatenate([dt_a, dt_a[-1] + dt_b]), np.vstack([k_a, k_b])
-        for rise, home in [(r, False) for r in TRANSIT_VIA_RISES_M] + [(r, True) for r in TRANSIT_VIA_RISES_M]:
-            # up above the start, across (or through the home posture), down above the end
-            try:
-                v0 = self.solve_ik(p0 + [0.0, 0.0, rise], _yaw(self.tip_pose(q0)), q0, "transit via point")
-                v1 = self.solve_ik(p1 + [0.0, 0.0, rise], yaw, q1, "transit via point")
-            except PushPlanError:
-                continue
-            way = (q0, v0, self.home_positions_rad, v1, q1) if home else (q0, v0, v1, q1)
             legs = [self.joint_move(a, b, float(np.linalg.norm(self.tip_pose(b).translation()
                                                                 - self.tip_pose(a).translation())) / speed_m_per_s)
                     for a, b in zip(way[:-1], way[1:])]
@@ -408,8 +399,9 @@ class PushMotionPlanner:
         (pusher_tip yaw = push yaw, or push yaw + pi with the tip frame on the far face)
         whose pre-push posture is nearer the current one in joint time (the joint-space
         transit's duration), which halves the worst joint 7 swing, or the other one where the
-        first's descent, push or lift would leave the arm's IK branch (:data:`MAX_KNOT_STEP_RAD`;
-        ``unreachable`` if both would)."""
+        first's descent, push or lift would leave the arm's IK branch (:data:`MAX_KNOT_STEP_RAD`)
+        or no transit to it stays above the safe height (:meth:`transit`); ``unreachable`` if
+        neither face can push."""
         p = self.params
         d = np.asarray(direction, float)
         yaw = math.atan2(d[1], d[0])
@@ -425,10 +417,12 @@ class PushMotionPlanner:
                 err = e
                 continue
             options.append((float(self.joint_move(q_now, qa)[0][-1]), flip, tip0, y, qa))  # transit time (s)
-        # the face with the quicker transit first; the other if the first's lines leave its IK branch
+        # the face with the quicker transit first; the other if the first's lines leave its IK
+        # branch or no transit to it stays above the safe height
         for _, _, tip0, yaw, q_above in sorted(options, key=lambda o: (o[0], o[1])):
             try:
                 lines = self._push_lines(tip0, yaw, q_above, d, distance_m)
+                approach = self.transit(q_now, q_above, p.transit_speed_m_per_s)
             except PushPlanError as e:
                 err = e
                 continue
@@ -436,7 +430,7 @@ class PushMotionPlanner:
         else:
             raise err
         (above, dt_desc, q_desc), (dt_push, q_push), (dt_lift, q_lift) = lines
-        pieces = [("approach",) + self.transit(q_now, q_above, p.transit_speed_m_per_s)]
+        pieces = [("approach",) + approach]
         pieces.append(("descend", dt_desc, q_desc))
         pieces.append(("dwell", np.array([p.dwell_s]), q_desc[-1:].copy()))
         pieces.append(("push", dt_push, q_push))
