@@ -130,7 +130,7 @@ def test_a_push_line_that_would_leave_the_ik_branch_is_refused_and_the_other_fac
     with pytest.raises(PushPlanError, match="leaves the arm's IK branch") as e:
         mp._push_lines(far, 0.0, q_above, d, distance)
     assert e.value.fault == "unreachable"
-    # the other face pushes: continuous lines, and a transit (through the home posture here) that
+    # the other face pushes: continuous lines, and a transit that
     # keeps the fence above the safe height less transit_dip_m
     traj = mp.plan_push(0.0, q, start, d, distance)
     for phase in ("descend", "push", "lift"):
