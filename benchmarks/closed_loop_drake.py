@@ -2,9 +2,11 @@
 
 Each run is ``rearrange run SCENARIO --seed N --estimator E --out RUNS/SCENARIO-E-N.json`` in its
 own process (the run log is rewritten after every push, so a run cut short keeps what it did);
-when a run ends, one summary line is appended to the results file. A (scenario, estimator,
-seed) already in the results file is not run again. Two runs at a time by default (one per
-core). Example, from the repository root::
+when a run ends (solved, or not solved within the caps), one summary line is appended to the
+results file. A (scenario, estimator, seed) already in the results file is not run again; one
+whose run log was left by a stopped run (killed, interrupted) goes on from it
+(``rearrange run --resume``), so that a run longer than one sitting can be finished in several.
+Two runs at a time by default (one per core). Example, from the repository root::
 
     python benchmarks/closed_loop_drake.py run --scenarios sorting-32,word-icra --seeds 0-4
     python benchmarks/closed_loop_drake.py report > benchmarks/closed_loop_drake_table.md
@@ -52,11 +54,23 @@ def done_keys(path: Path) -> set[tuple]:
     return keys
 
 
+def resumable(log: Path) -> bool:
+    """Whether ``log`` is the log of a stopped run that ``rearrange run --resume`` can go on with."""
+    try:
+        d = json.loads(log.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(d, dict) and d.get("mode") not in ("solved", "failed") and isinstance(d.get("resume_state"), dict)
+
+
 def one_run(scenario: str, estimator: str, seed: int, extra: list[str]) -> dict:
     RUNS.mkdir(parents=True, exist_ok=True)
     log = RUNS / f"{scenario}-{estimator}-{seed}.json"
     cmd = [sys.executable, "-m", "rearrange_drake", "run", scenario, "--seed", str(seed), "--estimator", estimator,
            "--out", str(log), "--quiet", *extra]
+    if resumable(log):
+        cmd += ["--resume", str(log)]
+        print(f"{log.name}: resuming the stopped run", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -71,6 +85,7 @@ def one_run(scenario: str, estimator: str, seed: int, extra: list[str]) -> dict:
                                           "wall_time_s", "final_objects_at_goal", "goal_position_error_mm",
                                           "goal_yaw_error_deg")})
         rec["planning_wall_s"] = round(sum(p["planning_wall_s"] or 0 for p in pushes), 2)
+        rec["segments"] = len(d.get("segments") or [None])  # more than 1: resumed
         rec["faults"] = sorted({p["fault"] for p in pushes if p["fault"]})
     return rec
 
@@ -87,6 +102,10 @@ def cmd_run(args) -> int:
         futures = [pool.submit(one_run, s, e, n, extra) for s, e, n in todo]
         for fut in futures:
             rec = fut.result()
+            if rec["exit_code"] not in (0, 1):  # stopped, or crashed: no result; the next run resumes it
+                print(json.dumps({k: rec.get(k) for k in ("scenario", "estimator", "seed", "exit_code", "mode",
+                                                          "pushes_sent", "stderr_tail")}), file=sys.stderr, flush=True)
+                continue
             rec["machine"] = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
             f.write(json.dumps(rec) + "\n")
             f.flush()

@@ -6,6 +6,8 @@ follows, repairs or replans (see :mod:`rearrange_drake.core.planning.replanning`
 shows simulated time, pushes, objects at goal, replans and the real-time rate. ``--out`` writes
 the run log (JSON, atomically, after every push, so an interrupted run keeps what was done).
 Exit code 0 solved, 1 not solved within the caps, 2 bad input, 130 interrupted.
+``--resume RUN.json`` goes on with a simulated run that was stopped (killed, interrupted, or the
+machine went away) from the last push boundary in its log (:mod:`rearrange_drake.robot.resume`).
 ``--hardware`` runs the same loop against the arm over LCM
 (:mod:`rearrange_drake.commands.run_hardware`).
 """
@@ -54,6 +56,10 @@ def register(subparsers) -> None:
     p.add_argument("--realtime-rate", type=float, default=None, metavar="R",
                    help="target real-time rate (0: as fast as possible; default the scenario's simulator_config)")
     p.add_argument("--out", type=output_path, metavar="RUN.json", help="write the run log as JSON (after every push)")
+    p.add_argument("--resume", metavar="RUN.json", default=None,
+                   help="go on with the stopped simulated run logged in RUN.json (same scenario, --seed, --estimator "
+                        "and --algorithm), from its last push boundary; the log is extended (in --out, default "
+                        "RUN.json itself)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress line; only the summary")
     h = p.add_argument_group("hardware", "the real arm over LCM (see docs/real_robot.md)")
     h.add_argument("--hardware", action="store_true",
@@ -102,11 +108,13 @@ def configure(scenario, args):
         scenario.simulator_config.target_realtime_rate = float(args.realtime_rate)
 
 
-def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
+def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None, resume=None):
     """Build the diagram for ``scenario`` (closed loop, or ``plan`` replayed), run it with the
     command's options (``meshcat``, ``record``, ``out``, ``quiet``) and write ``--out`` (after
     every push and at the end) and ``--record``. ``extend(log, outcome, diagram, context)`` may
-    add to the final log. Returns (RunOutcome, log)."""
+    add to the final log. ``resume``: a :class:`~rearrange_drake.robot.resume.Resume` to go on
+    from (``spec`` already from :func:`~rearrange_drake.robot.resume.ResumedSpec`); the log then
+    covers the whole run. Returns (RunOutcome, log)."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
     from ..core.files import write_bytes_atomic, write_json_atomic
@@ -123,7 +131,8 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
     spec = spec if spec is not None else ResolveStationSpec(scenario)
     meshcat = open_meshcat("--meshcat" if args.meshcat else "--record", args.quiet) \
         if (args.meshcat or args.record is not None) else None
-    diagram = MakeRearrangementDiagram(scenario, meshcat=meshcat, plan=plan, spec=spec)
+    diagram = MakeRearrangementDiagram(scenario, meshcat=meshcat, plan=plan, spec=spec,
+                                       so_far=None if resume is None else resume.so_far)
     planner = diagram.GetSubsystemByName("planner")
     if hasattr(planner, "warmup"):
         compile_s = planner.warmup()
@@ -142,18 +151,26 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
         if args.record is not None:
             viz.StartRecording(bool(args.meshcat))
 
-    from ..robot.execution import RunOutcome, block_heights_tilts, not_flat_ids
+    from ..robot.execution import RunOutcome, block_heights_tilts, block_transforms, not_flat_ids
+    from ..robot.resume import resume_state, shift_segment_log
 
     # when blocks stop lying flat (tipped, rolled onto a side, lifted), after which push: from the
     # simulator's true poses (not on hardware), so that a run log says which push did it
-    tracks_flat = block_heights_tilts(diagram, simulator.get_context()) is not None
+    heights = block_heights_tilts(diagram, simulator.get_context())
+    tracks_flat = heights is not None
     flat_events: list[dict] = []
-    not_flat_before: list[int] = []
+    not_flat_before: list[int] = not_flat_ids(heights) if tracks_flat and resume is not None else []
+    boundary: dict = {}  # the true block poses at the last push boundary (resume_state)
 
     def report(outcome_like) -> dict:
         log = run_report(spec, outcome_like, header=header)
         if tracks_flat:
             log["not_flat_events"] = list(flat_events)
+        if boundary:
+            log["resume_state"] = dict(boundary)
+        if resume is not None:
+            return shift_segment_log(resume, log)
+        log["segments"] = [{"first_push": 0, "sim_time_s": 0.0, "wall_time_s": 0.0}]
         return log
 
     def write(outcome_like):
@@ -165,10 +182,13 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
     def on_push(loop):
         nonlocal not_flat_before
         t = simulator.get_context().get_time()
+        last = max((r.index for r in loop.records if r.finished), default=None)
+        poses = block_transforms(diagram, simulator.get_context())
+        if poses is not None:
+            boundary.update(resume_state(poses, after_push=last, sim_time_s=t))
         if tracks_flat:
             now = not_flat_ids(block_heights_tilts(diagram, simulator.get_context()))
             if now != not_flat_before:
-                last = max((r.index for r in loop.records if r.finished), default=None)
                 flat_events.append({"after_push": last, "t_s": round(t, 3),
                                     "newly_not_flat": sorted(set(now) - set(not_flat_before)),
                                     "flat_again": sorted(set(not_flat_before) - set(now))})
@@ -176,9 +196,18 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None):
         write(RunOutcome(loop.status, loop, None, t, time.perf_counter() - wall0))
 
     progress = ProgressLine(sys.stderr, enabled=not args.quiet)
+    on_progress, sim_cap_s = progress, scenario.closed_loop.max_sim_time_s + 1.0
+    if resume is not None:  # the live line and the cap count the whole run
+        from dataclasses import replace
+
+        n0, t0, w0 = resume.so_far.pushes_sent, resume.so_far.sim_time_s, resume.wall_time_s
+        sim_cap_s = max(sim_cap_s - t0, 0.0)
+
+        def on_progress(status, sim_s, wall_s):
+            progress(replace(status, pushes_sent=status.pushes_sent + n0), sim_s + t0, wall_s + w0)
     try:
-        outcome = SimulateRearrangement(diagram, simulator, max_sim_s=scenario.closed_loop.max_sim_time_s + 1.0,
-                                        on_push=on_push, on_progress=progress)
+        outcome = SimulateRearrangement(diagram, simulator, max_sim_s=sim_cap_s,
+                                        on_push=on_push, on_progress=on_progress)
     finally:
         progress.close()
     log = report(outcome)
@@ -213,6 +242,8 @@ def _print_summary(log: dict, spec) -> None:
 def cmd_run(args) -> int:
     from .targets import load_target
 
+    if args.hardware and args.resume is not None:
+        raise InputError("", "--resume", "only for simulated runs (a real table's state is whatever it is now)")
     if not args.hardware:
         for option, given in (("--dry-run", args.dry_run), ("--lcm-url", args.lcm_url is not None),
                               ("--status-timeout-s", args.status_timeout_s is not None), ("--video", args.video)):
@@ -235,7 +266,25 @@ def cmd_run(args) -> int:
         if not args.dry_run:
             _print_summary(log, spec)
         return code
-    outcome, log = execute(args, scenario, spec=spec, header=header)
+    resume = None
+    if args.resume is not None:
+        from pathlib import Path
+
+        from ..robot.resume import LoadRunLog, ResumedSpec
+
+        resume = LoadRunLog(args.resume, header=header, num_blocks=len(spec.blocks),
+                            table_xy_bounds_m=spec.table_xy_bounds_m)
+        if resume.so_far.sim_time_s >= scenario.closed_loop.max_sim_time_s:
+            raise InputError(str(args.resume), "resume_state.sim_time_s",
+                             f"the run already used its {scenario.closed_loop.max_sim_time_s:.0f} simulated s "
+                             f"({resume.so_far.sim_time_s:.1f} s); raise --max-sim-s to go on")
+        spec = ResumedSpec(spec, resume)
+        if args.out is None:
+            args.out = Path(args.resume)
+        if not args.quiet:
+            print(f"resuming {args.resume} after push {resume.so_far.pushes_sent - 1} "
+                  f"({resume.so_far.sim_time_s:.1f} s simulated)", file=sys.stderr, flush=True)
+    outcome, log = execute(args, scenario, spec=spec, header=header, resume=resume)
     _print_summary(log, spec)
     if outcome.interrupted:
         return 130

@@ -38,13 +38,16 @@ from .station_spec import ResolveStationSpec, StationSpec
 
 def MakeRearrangementDiagram(scenario, *, meshcat=None, hardware: bool = False, plan: dict | None = None,
                              spec: StationSpec | None = None, lcm=None, controller: dict | None = None,
-                             send_commands: bool = True, video: dict | None = None, clock="wall"):
+                             send_commands: bool = True, video: dict | None = None, clock="wall", so_far=None):
     """Build the closed-loop (or, with ``plan``, the plan-replay) diagram for ``scenario``.
 
     - ``meshcat``: a ``pydrake.geometry.Meshcat`` to draw the simulation in (simulation only).
     - ``hardware``: the LCM station instead of the simulated plant.
     - ``plan``: a plan read with :func:`rearrange_drake.core.plan_io.read_plan`, replayed open loop.
-    - ``spec``: the scenario already resolved (:func:`ResolveStationSpec`; e.g. with the plan's task).
+    - ``spec``: the scenario already resolved (:func:`ResolveStationSpec`; e.g. with the plan's task,
+      or :func:`~rearrange_drake.robot.resume.ResumedSpec` for a resumed run).
+    - ``so_far``: a resumed run's :class:`~rearrange_drake.robot.systems.push_loop.RunSoFar`
+      (closed loop only): the planner's caps and counters go on from it.
     - ``lcm``: the hardware station's DrakeLcmInterface (default: ``scenario.lcm_buses["default"]``).
     - ``controller``: overrides of :class:`PushControllerParams` fields (on hardware over
       :data:`~rearrange_drake.robot.hardware.config.HARDWARE_CONTROLLER_DEFAULTS`).
@@ -86,13 +89,16 @@ def MakeRearrangementDiagram(scenario, *, meshcat=None, hardware: bool = False, 
     ctrl = builder.AddNamedSystem("push_controller", PushController(MakeArmControllerPlant(spec), params,
                                                                    fence_geometry_ids=fence_ids))
     loop_kwargs = dict(task=spec.task, meters_per_unit=spec.meters_per_unit, table_xy_bounds_m=spec.table_xy_bounds_m)
+    if plan is not None and so_far is not None:
+        raise ValueError("so_far resumes the closed loop; a replayed plan cannot be resumed")
     if plan is not None:
         loop = PlanPlayer(steps_from_plan(plan), settle_s=config.settle_s,
                           first_estimate_timeout_s=config.first_estimate_timeout_s, max_unseen_s=config.max_unseen_s,
                           max_pushes=config.max_pushes, max_sim_time_s=config.max_sim_time_s,
                           period_s=config.period_s, **loop_kwargs)
     else:
-        loop = RearrangementPlanner(config=config, seed=scenario.seed, **loop_kwargs)
+        extra = {} if so_far is None else {"so_far": so_far}
+        loop = RearrangementPlanner(config=config, seed=scenario.seed, **extra, **loop_kwargs)
     builder.AddNamedSystem("planner", loop)
 
     if not hardware:

@@ -135,16 +135,27 @@ def block_goal_errors(task, state: np.ndarray, meters_per_unit: float) -> list[d
     return rows
 
 
-def block_heights_tilts(diagram, context) -> np.ndarray | None:
-    """(n, 3) true height (m), tilt and roll (deg) of each block from the diagram's ``station``
-    (:meth:`BlockPoses.heights_and_tilts`), or None when it has no simulated plant."""
+def _block_poses_system(diagram):
     if not diagram.HasSubsystemNamed("station"):
         return None
     station = diagram.GetSubsystemByName("station")
     if not station.HasSubsystemNamed("block_poses"):
         return None
-    poses = station.GetSubsystemByName("block_poses")
-    return poses.heights_and_tilts(poses.GetMyContextFromRoot(context))
+    return station.GetSubsystemByName("block_poses")
+
+
+def block_heights_tilts(diagram, context) -> np.ndarray | None:
+    """(n, 3) true height (m), tilt and roll (deg) of each block from the diagram's ``station``
+    (:meth:`BlockPoses.heights_and_tilts`), or None when it has no simulated plant."""
+    poses = _block_poses_system(diagram)
+    return None if poses is None else poses.heights_and_tilts(poses.GetMyContextFromRoot(context))
+
+
+def block_transforms(diagram, context) -> np.ndarray | None:
+    """(n, 7) true full pose of each block, x, y, z (m) and quaternion w, x, y, z
+    (:meth:`BlockPoses.transforms`), or None when the diagram has no simulated plant."""
+    poses = _block_poses_system(diagram)
+    return None if poses is None else poses.transforms(poses.GetMyContextFromRoot(context))
 
 
 def not_flat_ids(heights_tilts: np.ndarray) -> list[int]:
@@ -243,4 +254,4 @@ def AddGoalMarkers(meshcat, task, meters_per_unit: float, prefix: str = "goals")
 
 
 __all__ = ["AddGoalMarkers", "RunOutcome", "SimulateRearrangement", "add_heights_tilts", "block_goal_errors",
-           "block_heights_tilts", "push_record_json", "run_report"]
+           "block_heights_tilts", "block_transforms", "push_record_json", "run_report"]

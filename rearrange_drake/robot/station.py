@@ -30,6 +30,8 @@ and the outputs come from ``lcmt_iiwa_status`` on ``IIWA_STATUS`` (the bus
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..core.data_paths import models_dir
 from ..core.errors import InputError
 
@@ -105,12 +107,19 @@ def _add_blocks(plant, spec, cache_dir):
 
     from .block_models import AddBlock
 
+    from pydrake.common.eigen_geometry import Quaternion
+
+    full = spec.initial_block_transforms_m
     bodies = []
-    for block, (x, y, yaw) in zip(spec.blocks, spec.initial_block_poses_m):
+    for k, (block, (x, y, yaw)) in enumerate(zip(spec.blocks, spec.initial_block_poses_m)):
         body = AddBlock(plant, block, cache_dir)
-        z = block.collision_size_m[2] / 2
-        plant.SetDefaultFloatingBaseBodyPose(
-            body, RigidTransform(RotationMatrix.MakeZRotation(float(yaw)), [float(x), float(y), z]))
+        if full is not None:
+            q = np.asarray(full[k][3:7], dtype=float)
+            X = RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(full[k][:3], dtype=float))
+        else:
+            X = RigidTransform(RotationMatrix.MakeZRotation(float(yaw)),
+                               [float(x), float(y), block.collision_size_m[2] / 2])
+        plant.SetDefaultFloatingBaseBodyPose(body, X)
         bodies.append(body)
     return bodies
 

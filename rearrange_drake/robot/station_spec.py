@@ -50,6 +50,10 @@ class StationSpec:
     - fence: ``fence_width_m`` (across the push), ``fence_thickness_m`` (along it),
       ``fence_height_m``, ``fence_friction``, ``tool_length_m``.
     - arm: ``arm_base_xyz_m``, ``arm_base_yaw_rad``, ``home_positions_rad`` (7).
+    - ``initial_block_transforms_m``: None (every block rests flat on the table at its
+      ``initial_block_poses_m``), or (n, 7) rows x, y, z (m) and quaternion w, x, y, z of each
+      block's full initial pose in the world: a run resumed from its log
+      (:mod:`rearrange_drake.robot.resume`) starts the blocks where they were, tipped or not.
     """
 
     scenario: Scenario
@@ -69,6 +73,7 @@ class StationSpec:
     arm_base_yaw_rad: float
     home_positions_rad: tuple[float, ...]
     safe_height_m: float = 0.035
+    initial_block_transforms_m: np.ndarray | None = None
 
     @property
     def source(self) -> str:

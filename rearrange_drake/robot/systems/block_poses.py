@@ -63,5 +63,17 @@ class BlockPoses(LeafSystem):
             out[k, 2] = np.degrees(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
         return out
 
+    def transforms(self, context) -> np.ndarray:
+        """(n, 7): for each block its frame's world position x, y, z (m) and orientation as a
+        unit quaternion w, x, y, z (the full pose, tipped or not)."""
+        poses = self._body_poses.Eval(context)
+        out = np.empty((len(self._indices), 7))
+        for k, i in enumerate(self._indices):
+            X = poses[i]
+            q = X.rotation().ToQuaternion()
+            out[k, :3] = X.translation()
+            out[k, 3:] = (q.w(), q.x(), q.y(), q.z())
+        return out
+
 
 __all__ = ["BlockPoses"]

@@ -36,6 +36,18 @@ MODES = ("planning", "executing", "solved", "failed")
 
 
 @dataclass(frozen=True)
+class RunSoFar:
+    """What a resumed run did before this diagram started (:mod:`rearrange_drake.robot.resume`):
+    pushes sent, simulated seconds, replans and repairs. The caps count them; the replan and
+    repair counters (and so the plans' seeds) go on from them."""
+
+    pushes_sent: int = 0
+    sim_time_s: float = 0.0
+    replans: int = 0
+    repairs: int = 0
+
+
+@dataclass(frozen=True)
 class PlannerStatus:
     """What the loop reports (``planner_status``).
 
@@ -138,14 +150,17 @@ class PushLoop(LeafSystem):
     outside fails the run); ``settle_s``, ``first_estimate_timeout_s``, ``max_unseen_s``,
     ``max_pushes``, ``max_sim_time_s``, ``period_s``, ``confirm_s`` (0: a single TERMINAL
     observation ends the run): see :class:`~rearrange_drake.robot.closed_loop_config.ClosedLoopConfig`.
+    ``so_far``: a resumed run's :class:`RunSoFar` (the caps on pushes and simulated time count it).
 
     Subclasses implement :meth:`start` and :meth:`decide`.
     """
 
     def __init__(self, *, task, meters_per_unit: float, table_xy_bounds_m, settle_s: float = 0.2,
                  first_estimate_timeout_s: float = 5.0, max_unseen_s: float = 30.0, max_pushes: int = 2000,
-                 max_sim_time_s: float = 1800.0, period_s: float = 0.05, confirm_s: float = 0.0):
+                 max_sim_time_s: float = 1800.0, period_s: float = 0.05, confirm_s: float = 0.0,
+                 so_far: RunSoFar = RunSoFar()):
         super().__init__()
+        self.so_far = so_far
         self.task = task
         self.goals = Goals(task)
         self.done_goals = self.goals  # the goals the run must reach (a subclass may tighten them)
@@ -184,6 +199,9 @@ class PushLoop(LeafSystem):
         """(replans, repairs) so far, for the status."""
         return 0, 0
 
+    def _over_time(self, t: float) -> bool:
+        return t + self.so_far.sim_time_s > self.max_sim_time_s
+
     # ------------------------------------------------------------------ outputs
     def _calc_command(self, context, output):
         output.set_value(context.get_abstract_state(self._state).get_value().command)
@@ -221,16 +239,16 @@ class PushLoop(LeafSystem):
                                       detail=st.detail, retries=st.retries, t_end_s=t)
                 status = replace(s.status, pushes_done=st.pushes_done, pushes_aborted=st.pushes_aborted, time_s=t)
                 return replace(s, phase="settling", t_push_end=t, records=tuple(records), status=status)
-            if t > self.max_sim_time_s:
+            if self._over_time(t):
                 return self._finish(s, t, "failed", f"simulated time cap reached ({self.max_sim_time_s:.0f} s) "
-                                                    f"during push {s.command.id}")
+                                                    f"during push {s.command.id + self.so_far.pushes_sent}")
             return s
         if s.phase == "settling":
             if est is None or not (est.time_s >= s.t_push_end + self.settle_s - 1e-9):
                 if t > s.t_push_end + self.settle_s + self.max_unseen_s:
-                    return self._finish(s, t, "failed", f"no estimate newer than the end of push {s.command.id} "
+                    return self._finish(s, t, "failed", f"no estimate newer than the end of push {s.command.id + self.so_far.pushes_sent} "
                                                         f"in {t - s.t_push_end:.1f} s (the estimator stopped?)")
-                if t > self.max_sim_time_s:
+                if self._over_time(t):
                     return self._finish(s, t, "failed", f"simulated time cap reached ({self.max_sim_time_s:.0f} s)")
                 return s
             x, problem = self._observe(est, t)
@@ -248,9 +266,9 @@ class PushLoop(LeafSystem):
 
     def _continue(self, s: LoopState, x: np.ndarray, t: float) -> LoopState:
         """After a push (observation ``x``, not TERMINAL): the caps, then the next decision."""
-        if s.status.pushes_sent >= self.max_pushes:
+        if s.status.pushes_sent + self.so_far.pushes_sent >= self.max_pushes:
             return self._finish(replace(s, observed=x), t, "failed", f"push cap reached ({self.max_pushes} pushes)")
-        if t > self.max_sim_time_s:
+        if self._over_time(t):
             return self._finish(replace(s, observed=x), t, "failed",
                                 f"simulated time cap reached ({self.max_sim_time_s:.0f} s)")
         aborted = bool(s.records and s.records[-1].fault)
@@ -361,4 +379,4 @@ def _frame(x: np.ndarray) -> np.ndarray:
     return np.column_stack([x[:, 0], x[:, 1], np.cos(x[:, 2]), np.sin(x[:, 2])])
 
 
-__all__ = ["LoopState", "MODES", "PlannerStatus", "PushLoop", "PushRecord"]
+__all__ = ["LoopState", "MODES", "PlannerStatus", "PushLoop", "PushRecord", "RunSoFar"]

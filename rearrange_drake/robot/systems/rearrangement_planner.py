@@ -11,7 +11,7 @@ import math
 
 from ...core.planning.replanning import LoopMemory, Replanner, ReplanSettings
 from ..closed_loop_config import ClosedLoopConfig
-from .push_loop import PushLoop
+from .push_loop import PushLoop, RunSoFar
 
 
 def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem,
@@ -52,18 +52,20 @@ class RearrangementPlanner(PushLoop):
     abstract PushStatus; ``push_command``: abstract PushCommand (SI, world frame);
     ``planner_status``: abstract PlannerStatus. ``task``: goals resolved once for the run;
     ``config``: :class:`ClosedLoopConfig`; ``seed`` seeds every plan (plan k: ``[seed, k]``).
-    Call :meth:`warmup` before simulating so that the first plan does not include the
+    ``so_far``: a resumed run's :class:`RunSoFar` (its caps, replan and repair counters, and
+    so the plans' seeds, go on from it; the first plan from this diagram's first estimate gets
+    the first plan's budget). Call :meth:`warmup` before simulating so that the first plan does not include the
     surrogate's kernel loading.
     """
 
     def __init__(self, *, task, meters_per_unit: float, table_xy_bounds_m, config: ClosedLoopConfig | None = None,
-                 seed: int = 0):
+                 seed: int = 0, so_far: RunSoFar = RunSoFar()):
         config = config or ClosedLoopConfig()
         super().__init__(task=task, meters_per_unit=meters_per_unit, table_xy_bounds_m=table_xy_bounds_m,
                          settle_s=config.settle_s, first_estimate_timeout_s=config.first_estimate_timeout_s,
                          max_unseen_s=config.max_unseen_s, max_pushes=config.max_pushes,
                          max_sim_time_s=config.max_sim_time_s, period_s=config.period_s,
-                         confirm_s=config.confirm_s)
+                         confirm_s=config.confirm_s, so_far=so_far)
         self.config = config
         self.settings = replan_settings(config, meters_per_unit=meters_per_unit, problem=task.problem,
                                         table_xy_bounds_m=table_xy_bounds_m)
@@ -75,7 +77,7 @@ class RearrangementPlanner(PushLoop):
         return self.replanner.warmup()
 
     def start(self, observed, t):
-        d, mem = self.replanner.start(observed, LoopMemory())
+        d, mem = self.replanner.start(observed, LoopMemory(replans=self.so_far.replans, repairs=self.so_far.repairs))
         return d.kind, d.step, mem, d.planning_wall_s, d.reason
 
     def decide(self, observed, memory, aborted, t):
