@@ -102,7 +102,7 @@ def cmd_run(args) -> int:
         futures = [pool.submit(one_run, s, e, n, extra) for s, e, n in todo]
         for fut in futures:
             rec = fut.result()
-            if rec["exit_code"] not in (0, 1):  # stopped, or crashed: no result; the next run resumes it
+            if rec.get("mode") not in ("solved", "failed"):  # stopped or crashed: no result (a stopped run resumes)
                 print(json.dumps({k: rec.get(k) for k in ("scenario", "estimator", "seed", "exit_code", "mode",
                                                           "pushes_sent", "stderr_tail")}), file=sys.stderr, flush=True)
                 continue
