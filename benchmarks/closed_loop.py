@@ -78,6 +78,8 @@ VARIANTS = {
     "apriltag-noise": {},
     # a single TERMINAL observation ends the run
     "no-confirm": {"confirm_s": 0.0},
+    # decide from the average of the estimates of 0.5 s (5 frames) after each push settles
+    "observe-0.5": {"observe_s": 0.5},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00
@@ -498,7 +500,9 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "Rows `closed, apriltag-noise`: the same closed loop with the estimator's error measured on rendered "
          f"scenes as the noise (σ = {NOISE_ABSOLUTE['apriltag-noise'][0] * 1e3:g} mm, "
          f"{NOISE_ABSOLUTE['apriltag-noise'][1]:g} rad). The default averages the estimates of the second after "
-         "a TERMINAL observation and stops only if the average is TERMINAL too (`confirm_s`); rows `no-confirm`: "
+         "a TERMINAL observation and stops only if the average is TERMINAL too (`confirm_s`); rows `observe-0.5`: "
+         "`observe_s = 0.5`, every decision from the average of the 5 estimates of the half second after the "
+         "push settles (σ / √5); rows `no-confirm`: "
          "`confirm_s = 0`, a single TERMINAL observation ends the run; rows `tight-trigger`: commit 63e7200, whose "
          "confirmation started only from an observation inside the tightened tolerances (with noise "
          "comparable to `goal_margin_m` no single frame ever was, for 25 blocks at once). Rows `earlier-...` (and the open-loop "
@@ -510,7 +514,8 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "median simulated (s) |",
          "|---|---|---|---|---|---|---|---|---|---|"]
     for p in problems:
-        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "tight-trigger"),
+        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "observe-0.5"),
+                              ("closed", "tight-trigger"),
                               ("closed", "earlier-default"), ("closed", "no-confirm"), ("closed", "apriltag-noise"),
                               ("closed", "earlier-apriltag-noise")):
             rs = sorted((r for r in records if r["problem"] == p and r["mode"] == mode and r["variant"] == variant),

@@ -432,6 +432,23 @@ def test_a_terminal_observation_is_confirmed_before_the_run_counts_as_solved():
     assert unconfirmed >= 1  # the mechanism did act
 
 
+def test_averaging_the_estimates_after_each_push_cuts_the_observation_noise():
+    # the world executes on the planner's own surrogate, so an observation's error against the
+    # prediction is the observation noise alone (1 mm per frame, a frame every 0.1 s)
+    task = small_paper_problem().make_task(0)
+    fast = dict(first_plan_time_s=30.0, replan_time_s=30.0, max_iterations=200, deviation_m=math.inf)
+    errors, per_push_s = {}, {}
+    for observe_s in (0.0, 1.0):
+        status, loop, final, sim_s = run_planar(task, config=ClosedLoopConfig(observe_s=observe_s, **fast),
+                                                noise_m=0.001, max_sim_s=300.0)
+        done = [r for r in loop.records if r.finished]
+        assert status.mode == "solved" and Goals(task).is_terminal(final), status.reason
+        errors[observe_s] = float(np.median([r.error_mean_m for r in done[1:]]))
+        per_push_s[observe_s] = float(np.median([b.t_sent_s - a.t_end_s for a, b in zip(done, done[1:])]))
+    assert errors[1.0] < 0.6 * errors[0.0], errors  # about 1/sqrt(10) of it
+    assert per_push_s[1.0] >= per_push_s[0.0] + 0.95  # what it costs: the averaging window
+
+
 def test_a_cube_rolled_onto_a_side_or_upside_down_is_listed_as_not_flat():
     from rearrange_drake.robot.execution import add_heights_tilts
 

@@ -50,6 +50,9 @@ class ClosedLoopConfig:
 
     - ``settle_s``: after a push ends, wait for an estimate at least this much newer before
       deciding (the blocks come to rest, the cameras see them).
+    - ``observe_s``: then average the estimates of this many more seconds and decide from the
+      average (0: from that one estimate). Averaging k frames divides independent per-frame
+      noise by sqrt(k); it costs ``observe_s`` of robot time per push.
     - ``confirm_s``: an observation within the goals' tolerances is confirmed by averaging the
       estimates of the next ``confirm_s`` seconds (the blocks at rest): the run is solved only if
       the average is within the tolerances less ``goal_margin_m``, else the loop goes on from the
@@ -80,6 +83,7 @@ class ClosedLoopConfig:
     replan_shorten_time_s: float = 1.0
     prepush_clearance_m: Optional[float] = None
     settle_s: float = 0.2
+    observe_s: float = 0.0
     confirm_s: float = 1.0
     max_pushes: int = 2000
     max_sim_time_s: float = 1800.0
@@ -115,6 +119,7 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("replan_shorten_time_s")
     nonneg("prepush_clearance_m", allow_none=True)
     nonneg("settle_s")
+    nonneg("observe_s")
     nonneg("confirm_s")
     nonneg("max_sim_time_s", positive=True)
     nonneg("first_estimate_timeout_s")

@@ -119,10 +119,10 @@ class PushRecord:
 @dataclass(frozen=True)
 class LoopState:
     """The loop's abstract state. ``phase``: waiting (for the first full estimate), executing,
-    settling, confirming (averaging the estimates after an observation within the goals'
-    tolerances), solved, failed.
-    ``confirm``: while confirming, (start time s, sum of x, y, cos yaw, sin yaw per block
-    (n, 4), frames averaged, time of the last frame s)."""
+    settling, observing (averaging the estimates after a push, ``observe_s``), confirming
+    (averaging the estimates after an observation within the goals' tolerances), solved, failed.
+    ``confirm``: while observing or confirming, (start time s, sum of x, y, cos yaw, sin yaw
+    per block (n, 4), frames averaged, time of the last frame s)."""
 
     phase: str = "waiting"
     command: PushCommand = NO_COMMAND
@@ -148,8 +148,8 @@ class PushLoop(LeafSystem):
     ``task``: the run's task (goals resolved once); ``meters_per_unit``: problem units to
     metres; ``table_xy_bounds_m``: (xmin, xmax, ymin, ymax) of the table top (a block estimated
     outside fails the run); ``settle_s``, ``first_estimate_timeout_s``, ``max_unseen_s``,
-    ``max_pushes``, ``max_sim_time_s``, ``period_s``, ``confirm_s`` (0: a single TERMINAL
-    observation ends the run): see :class:`~rearrange_drake.robot.closed_loop_config.ClosedLoopConfig`.
+    ``max_pushes``, ``max_sim_time_s``, ``period_s``, ``observe_s`` (0: decide from one estimate),
+    ``confirm_s`` (0: a single TERMINAL observation ends the run): see :class:`~rearrange_drake.robot.closed_loop_config.ClosedLoopConfig`.
     ``so_far``: a resumed run's :class:`RunSoFar` (the caps on pushes and simulated time count it).
 
     Subclasses implement :meth:`start` and :meth:`decide`.
@@ -158,7 +158,7 @@ class PushLoop(LeafSystem):
     def __init__(self, *, task, meters_per_unit: float, table_xy_bounds_m, settle_s: float = 0.2,
                  first_estimate_timeout_s: float = 5.0, max_unseen_s: float = 30.0, max_pushes: int = 2000,
                  max_sim_time_s: float = 1800.0, period_s: float = 0.05, confirm_s: float = 0.0,
-                 so_far: RunSoFar = RunSoFar()):
+                 observe_s: float = 0.0, so_far: RunSoFar = RunSoFar()):
         super().__init__()
         self.so_far = so_far
         self.task = task
@@ -172,6 +172,7 @@ class PushLoop(LeafSystem):
         self.max_pushes = int(max_pushes)
         self.max_sim_time_s = float(max_sim_time_s)
         self.confirm_s = float(confirm_s)
+        self.observe_s = float(observe_s)
         self.block_ids = [b.id for b in task.problem.blocks]
         self._est = self.DeclareAbstractInputPort(
             "estimated_poses", AbstractValue.Make(EstimatedPoses.never_seen(self.block_ids)))
@@ -254,15 +255,46 @@ class PushLoop(LeafSystem):
             x, problem = self._observe(est, t)
             if problem:
                 return self._finish(self._close_record(s, x), t, "failed", problem)
-            s = self._close_record(s, x)
-            if self.confirm_s > 0 and self.goals.is_terminal(x):
-                return replace(s, phase="confirming", observed=x, confirm=(t, _frame(x), 1, est.time_s))
-            if self.done_goals.is_terminal(x):
-                return self._finish(replace(s, observed=x), t, "solved", "")
-            return self._continue(s, x, t)
+            if self.observe_s > 0:
+                return replace(s, phase="observing", confirm=(t, _frame(x), 1, est.time_s))
+            return self._after_push(s, x, t, est.time_s)
+        if s.phase == "observing":
+            return self._average_observation(s, est, t)
         if s.phase == "confirming":
             return self._confirm(s, est, t)
         return s
+
+    def _after_push(self, s: LoopState, x: np.ndarray, t: float, est_time_s: float) -> LoopState:
+        """The push's observation ``x`` (one estimate or an average): close its record, then
+        confirm, solved, or the next decision."""
+        s = self._close_record(s, x)
+        if self.confirm_s > 0 and self.goals.is_terminal(x):
+            return replace(s, phase="confirming", observed=x, confirm=(t, _frame(x), 1, est_time_s))
+        if self.done_goals.is_terminal(x):
+            return self._finish(replace(s, observed=x), t, "solved", "")
+        return self._continue(s, x, t)
+
+    def _accumulate(self, s: LoopState, est: EstimatedPoses | None, t: float):
+        """Add a newer estimate to the running average in ``s.confirm``; returns (state, failure
+        reason or '')."""
+        t0, total, n, last = s.confirm
+        if est is not None and est.time_s > last + 1e-9:
+            x, problem = self._observe(est, t)
+            if problem:
+                return s, problem
+            s = replace(s, confirm=(t0, total + _frame(x), n + 1, est.time_s))
+        return s, ""
+
+    def _average_observation(self, s: LoopState, est: EstimatedPoses | None, t: float) -> LoopState:
+        """Average the estimates for ``observe_s`` after a push has settled, then go on from the average."""
+        s, problem = self._accumulate(s, est, t)
+        if problem:
+            return self._finish(self._close_record(replace(s, confirm=None), _mean_frame(s.confirm)), t, "failed",
+                                problem)
+        t0, total, n, last = s.confirm
+        if t < t0 + self.observe_s - 1e-9:
+            return s
+        return self._after_push(replace(s, phase="settling", confirm=None), _mean_frame(s.confirm), t, last)
 
     def _continue(self, s: LoopState, x: np.ndarray, t: float) -> LoopState:
         """After a push (observation ``x``, not TERMINAL): the caps, then the next decision."""
@@ -277,17 +309,13 @@ class PushLoop(LeafSystem):
     def _confirm(self, s: LoopState, est: EstimatedPoses | None, t: float) -> LoopState:
         """Average the estimates for ``confirm_s`` after an observation within the goals' tolerances;
         then solved, or go on from the average."""
-        t0, total, n, last = s.confirm
-        if est is not None and est.time_s > last + 1e-9:
-            x, problem = self._observe(est, t)
-            if problem:
-                return self._finish(replace(s, confirm=None), t, "failed", problem)
-            total, n, last = total + _frame(x), n + 1, est.time_s
-            s = replace(s, confirm=(t0, total, n, last))
+        s, problem = self._accumulate(s, est, t)
+        if problem:
+            return self._finish(replace(s, confirm=None), t, "failed", problem)
+        t0 = s.confirm[0]
         if t < t0 + self.confirm_s - 1e-9:
             return s
-        mean = total / n
-        xa = np.column_stack([mean[:, 0], mean[:, 1], np.arctan2(mean[:, 3], mean[:, 2])])
+        xa = _mean_frame(s.confirm)
         s = replace(s, phase="settling", confirm=None, observed=xa)
         if self.done_goals.is_terminal(xa):
             return self._finish(s, t, "solved", "")
@@ -377,6 +405,14 @@ class PushLoop(LeafSystem):
 def _frame(x: np.ndarray) -> np.ndarray:
     """One observation (n, 3) as summable rows (x, y, cos yaw, sin yaw)."""
     return np.column_stack([x[:, 0], x[:, 1], np.cos(x[:, 2]), np.sin(x[:, 2])])
+
+
+def _mean_frame(average: tuple) -> np.ndarray:
+    """The (n, 3) mean of a running average (start, sum of frames, count, last time): x and y
+    averaged, yaw the circular mean."""
+    _, total, n, _ = average
+    mean = total / n
+    return np.column_stack([mean[:, 0], mean[:, 1], np.arctan2(mean[:, 3], mean[:, 2])])
 
 
 __all__ = ["LoopState", "MODES", "PlannerStatus", "PushLoop", "PushRecord", "RunSoFar"]

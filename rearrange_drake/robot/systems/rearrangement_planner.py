@@ -65,7 +65,7 @@ class RearrangementPlanner(PushLoop):
                          settle_s=config.settle_s, first_estimate_timeout_s=config.first_estimate_timeout_s,
                          max_unseen_s=config.max_unseen_s, max_pushes=config.max_pushes,
                          max_sim_time_s=config.max_sim_time_s, period_s=config.period_s,
-                         confirm_s=config.confirm_s, so_far=so_far)
+                         confirm_s=config.confirm_s, observe_s=config.observe_s, so_far=so_far)
         self.config = config
         self.settings = replan_settings(config, meters_per_unit=meters_per_unit, problem=task.problem,
                                         table_xy_bounds_m=table_xy_bounds_m)
