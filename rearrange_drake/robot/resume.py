@@ -183,10 +183,15 @@ def LoadRunLog(path, *, header: dict, num_blocks: int, table_xy_bounds_m) -> Res
 
 
 def ResumedSpec(spec, resume: Resume):
-    """``spec`` with its blocks starting where ``resume`` left them: the full poses for the
-    station, the planar ones (x, y and yaw about world z) for the task's initial state; the
-    goals stay the ones resolved for the run."""
-    X = resume.block_transforms_m
+    """``spec`` with its blocks starting where ``resume`` left them (:func:`SpecWithBlockPoses`)."""
+    return SpecWithBlockPoses(spec, resume.block_transforms_m)
+
+
+def SpecWithBlockPoses(spec, transforms_m: np.ndarray):
+    """``spec`` with its blocks starting at ``transforms_m`` ((n, 7) x, y, z (m), quaternion
+    w, x, y, z): the full poses for the station, the planar ones (x, y and yaw about world z)
+    for the task's initial state; the goals stay the ones resolved for the run."""
+    X = np.asarray(transforms_m, dtype=np.float64)
     w, qx, qy, qz = X[:, 3], X[:, 4], X[:, 5], X[:, 6]
     # yaw of each block's x axis about world z, as BlockPoses reports it
     yaw = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
@@ -236,4 +241,5 @@ def shift_segment_log(resume: Resume, log: dict) -> dict:
     return out
 
 
-__all__ = ["LoadRunLog", "MAX_RUN_LOG_BYTES", "Resume", "ResumedSpec", "resume_state", "shift_segment_log"]
+__all__ = ["LoadRunLog", "MAX_RUN_LOG_BYTES", "Resume", "ResumedSpec", "SpecWithBlockPoses", "resume_state",
+           "shift_segment_log"]
