@@ -8,7 +8,9 @@ import pytest
 
 from rearrange_drake.robot import arm_model as am
 from rearrange_drake.robot.systems.push_controller import MakeArmControllerPlant, PushControllerParams
-from rearrange_drake.robot.systems.push_motion import AssembleTrajectory, JointTrapezoidMove, PushMotionPlanner
+from rearrange_drake.robot.systems import push_motion
+from rearrange_drake.robot.systems.push_motion import (AssembleTrajectory, JointTrapezoidMove, PushMotionPlanner,
+                                                     PushPlanError)
 
 VLIM = np.asarray(am.VELOCITY_LIMITS_RAD_PER_S)
 ALIM = np.asarray(am.ACCELERATION_LIMITS_RAD_PER_S2)
@@ -162,7 +164,48 @@ def test_a_transit_never_takes_the_fence_down_into_the_blocks():
     t0, t1 = traj.phase_interval("approach")
     lowest = min(mp.tip_pose(traj.value(t)).translation()[2] for t in np.linspace(t0, t1, 400))
     assert lowest >= p.safe_height_m - p.transit_dip_m - 1e-3  # (linear interpolation between knots)
-    # the direct move from this posture does dip: the via point was needed
-    q_above = traj.value(t1).ravel()
-    direct = mp.joint_move(q, q_above)[1]
-    assert mp._lowest_tip(direct) < p.safe_height_m - p.transit_dip_m
+    # the transit check itself: to the pre-push posture of the face the old code took (the planner
+    # now takes the other, whose lines keep clear of the joint limits), the direct move dips;
+    # the transit found instead stays above the floor
+    floor = p.safe_height_m - p.transit_dip_m
+    above = np.r_[mp.tip_pose(traj.value(t1).ravel()).translation()[:2], p.safe_height_m]
+    dipping = []
+    for yaw in (-math.pi / 2, math.pi / 2):
+        try:
+            q1 = mp.solve_ik(above, yaw, q, "test")
+        except PushPlanError:
+            continue
+        if mp._lowest_tip(mp.joint_move(q, q1)[1]) < floor:
+            dipping.append(q1)
+    assert dipping, "neither face's direct move dips from this posture: the case no longer tests the transit check"
+    for q1 in dipping:
+        try:
+            _, knots = mp.transit(q, q1, p.transit_speed_m_per_s)
+        except PushPlanError:
+            continue  # refusing is safe too
+        assert mp._lowest_tip(knots) >= floor - 1e-9
+
+
+def test_a_push_that_would_end_on_a_joint_limit_takes_the_other_face(monkeypatch):
+    """Sorting-32, seed 0, push 21 of a closed-loop run: the quicker face's lines run joint 7
+    onto its limit and fold the elbow; from that end posture no transit kept the fence above
+    the blocks, and the next seven pushes were all aborted. The limit margin refuses that face."""
+    from rearrange_drake.commands.targets import load_target
+    from rearrange_drake.robot.station_spec import ResolveStationSpec
+
+    spec = ResolveStationSpec(load_target("sorting-32"))
+    mp = PushMotionPlanner(MakeArmControllerPlant(spec), PushControllerParams.from_spec(spec))
+    q20 = np.array([0.511, 0.3246, -0.3035, -1.6384, 0.1034, 1.1946, 2.5398])
+    lo, hi = mp.position_limits_rad
+    traj = mp.plan_push(0.0, q20, (0.142314, 0.045886), (-1.0, 0.0), 0.05)
+    knots = np.asarray(traj.positions.vector_values(traj.positions.get_segment_times())).T
+    assert np.min(np.minimum(knots - lo, hi - knots)) >= push_motion.JOINT_LIMIT_MARGIN_RAD - 1e-9
+    q_end = traj.end_positions_rad
+    # without the margin the same push ends on joint 7's limit, stuck: the next push has no transit
+    monkeypatch.setattr(push_motion, "JOINT_LIMIT_MARGIN_RAD", 0.0)
+    stuck = mp.plan_push(0.0, q20, (0.142314, 0.045886), (-1.0, 0.0), 0.05).end_positions_rad
+    assert hi[6] - stuck[6] < 1e-3
+    with pytest.raises(PushPlanError, match="no transit"):
+        mp.plan_push(0.0, stuck, (0.124886, 0.044879), (-1.0, 0.0), 0.05)  # push 22 as logged
+    monkeypatch.setattr(push_motion, "JOINT_LIMIT_MARGIN_RAD", 0.1)
+    mp.plan_push(0.0, q_end, (0.124886, 0.044879), (-1.0, 0.0), 0.05)  # from where the margin left it: fine

@@ -66,6 +66,15 @@ a continuous line turns a joint at most 0.038 rad per knot). More means the IK l
 branch (e.g. joint 7 at its limit, solved again on the other side): between those two knots the arm would sweep the fence
 through the blocks at several metres per second, so the line is refused (``unreachable``)."""
 
+JOINT_LIMIT_MARGIN_RAD = 0.1
+"""How close (rad) a descent, push or lift knot may bring any joint to its position limit.
+An IK solution on a limit is clamped there (the line no longer follows the tip's path
+exactly), and the push then ends in a posture from which no transit keeps the fence above the
+blocks: in a Sorting-32 run, push 21 ended with joint 7 on its 175 deg limit and the elbow
+folded, and the next seven pushes, every one, had no safe transit from there (the IK, drawn
+towards home, leaves that branch within 5 mm of any line out of it). Such a line is refused
+(``unreachable``), so the other face pushes instead, or the planner replans without the push."""
+
 
 class PushPlanError(Exception):
     """A push cannot be planned: ``fault`` (a :data:`~.push_controller.FAULTS` name) and a
@@ -278,6 +287,8 @@ class PushMotionPlanner:
         self._ctx = controller_plant.CreateDefaultContext()
         self._tip = controller_plant.GetFrameByName(am.PUSHER_TIP_FRAME)
         self.velocity_limits_rad_per_s = np.asarray(controller_plant.GetVelocityUpperLimits(), float)
+        self.position_limits_rad = (np.asarray(controller_plant.GetPositionLowerLimits(), float),
+                                    np.asarray(controller_plant.GetPositionUpperLimits(), float))
         self.accel_limits_rad_per_s2 = np.asarray(am.ACCELERATION_LIMITS_RAD_PER_S2, float)
         self.home_positions_rad = np.asarray(params.home_positions_rad, float)
 
@@ -454,7 +465,20 @@ class PushMotionPlanner:
         dt_push, q_push = self.line(q_desc[-1], down, end, yaw, p.speed_m_per_s, "push")
         dt_lift, q_lift = self.line(q_push[-1], end, end_up, yaw, p.lift_speed_m_per_s, "lift",
                                     p.vertical_accel_m_per_s2, joint_limited=True)
+        for what, knots in (("descent", np.vstack([q_above, q_desc])), ("push", q_push), ("lift", q_lift)):
+            self.check_limit_margin(knots, what)
         return (above, dt_desc, q_desc), (dt_push, q_push), (dt_lift, q_lift)
+
+    def check_limit_margin(self, knots, what: str) -> None:
+        """PushPlanError('unreachable') if a knot brings a joint within
+        :data:`JOINT_LIMIT_MARGIN_RAD` of its position limit."""
+        lo, hi = self.position_limits_rad
+        knots = np.atleast_2d(np.asarray(knots, dtype=float))
+        room = np.minimum(knots - lo, hi - knots)
+        k, j = np.unravel_index(int(np.argmin(room)), room.shape)
+        if room[k, j] < JOINT_LIMIT_MARGIN_RAD:
+            raise PushPlanError("unreachable", f"the {what} line takes joint {j + 1} within {max(room[k, j], 0.0):.3f} rad "
+                                f"of its limit (at {knots[k, j]:.3f} rad; margin {JOINT_LIMIT_MARGIN_RAD} rad)")
 
     def plan_lift_and_home(self, t0_s: float, q_now, then_home: bool) -> PushTrajectory:
         """Lift straight up to the safe height from ``q_now`` at ``t0_s`` (skipped if IK fails),
@@ -492,4 +516,4 @@ class PushMotionPlanner:
 
 
 __all__ = ["AssembleTrajectory", "CheckFenceOnTable", "MAX_KNOT_STEP_RAD", "MIN_KNOT_INTERVAL_S", "PHASES", "PushMotionPlanner",
-           "JointRateScale", "JointTrapezoidMove", "TRANSIT_VIA_RISES_M", "PushPlanError", "PushTrajectory", "TrapezoidalTimes"]
+           "JOINT_LIMIT_MARGIN_RAD", "JointRateScale", "JointTrapezoidMove", "TRANSIT_VIA_RISES_M", "PushPlanError", "PushTrajectory", "TrapezoidalTimes"]
