@@ -528,6 +528,16 @@ def test_the_diagram_builds_in_simulation_in_hardware_mode_and_with_a_plan():
     assert _port_names(hw, "input") == {"estimated_poses"}
     assert _port_names(hw, "output") == {"planner_status", "push_command", "push_status"}
     assert "plant" not in {s.get_name() for s in hw.GetSubsystemByName("station").GetSystems()}
+    # unset, the estimates are averaged over half a second after each push on hardware only
+    from rearrange_drake.robot.closed_loop_config import HARDWARE_OBSERVE_S
+
+    assert scenario.closed_loop.observe_s is None and HARDWARE_OBSERVE_S == 0.5
+    assert sim.GetSubsystemByName("planner").observe_s == 0.0
+    assert hw.GetSubsystemByName("planner").observe_s == HARDWARE_OBSERVE_S
+    scenario.closed_loop.observe_s = 0.2
+    assert MakeRearrangementDiagram(scenario, hardware=True, lcm=DrakeLcm("memq://")).GetSubsystemByName(
+        "planner").observe_s == 0.2
+    scenario.closed_loop.observe_s = None
 
     task = load_problem(TINY_PROBLEM).make_task(0)
     steps = RearrangementPlanner(task=task, meters_per_unit=0.001, table_xy_bounds_m=(-0.5, 0.5, -0.4, 0.4),

@@ -17,6 +17,19 @@ from typing import Optional
 from ..core.planning import ALGORITHMS
 
 
+HARDWARE_OBSERVE_S = 0.5
+"""``observe_s`` on hardware when the scenario leaves it unset: a real camera's estimates are
+noisier than rendered ones (``ClosedLoopConfig.observe_s``)."""
+
+
+def resolved_observe_s(config: "ClosedLoopConfig", *, hardware: bool) -> float:
+    """The averaging window (s) ``config`` asks for: its ``observe_s``, or when None 0 in
+    simulation and :data:`HARDWARE_OBSERVE_S` on hardware."""
+    if config.observe_s is not None:
+        return float(config.observe_s)
+    return HARDWARE_OBSERVE_S if hardware else 0.0
+
+
 @dc.dataclass
 class ClosedLoopConfig:
     """Settings of :class:`~rearrange_drake.robot.systems.rearrangement_planner.RearrangementPlanner`.
@@ -51,8 +64,12 @@ class ClosedLoopConfig:
     - ``settle_s``: after a push ends, wait for an estimate at least this much newer before
       deciding (the blocks come to rest, the cameras see them).
     - ``observe_s``: then average the estimates of this many more seconds and decide from the
-      average (0: from that one estimate). Averaging k frames divides independent per-frame
-      noise by sqrt(k); it costs ``observe_s`` of robot time per push.
+      average (0: from that one estimate; None: 0 in simulation, :data:`HARDWARE_OBSERVE_S` on
+      hardware). Averaging k frames divides independent per-frame noise by sqrt(k); it costs
+      ``observe_s`` of robot time per push. It pays where the estimates' noise is a fair
+      fraction of ``goal_margin_m``: in the planar proxy with 0.3 mm noise per frame, 0.5 s took
+      Separate-25 (tolerance 0.64 mm) from 15 to 20 of 20 runs solved and from 706 to 137
+      pushes; the rendered AprilTags' 0.03 mm (``benchmarks/perception.md``) need none.
     - ``confirm_s``: an observation within the goals' tolerances is confirmed by averaging the
       estimates of the next ``confirm_s`` seconds (the blocks at rest): the run is solved only if
       the average is within the tolerances less ``goal_margin_m``, else the loop goes on from the
@@ -83,7 +100,7 @@ class ClosedLoopConfig:
     replan_shorten_time_s: float = 1.0
     prepush_clearance_m: Optional[float] = None
     settle_s: float = 0.2
-    observe_s: float = 0.0
+    observe_s: Optional[float] = None
     confirm_s: float = 1.0
     max_pushes: int = 2000
     max_sim_time_s: float = 1800.0
@@ -119,7 +136,7 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("replan_shorten_time_s")
     nonneg("prepush_clearance_m", allow_none=True)
     nonneg("settle_s")
-    nonneg("observe_s")
+    nonneg("observe_s", allow_none=True)
     nonneg("confirm_s")
     nonneg("max_sim_time_s", positive=True)
     nonneg("first_estimate_timeout_s")
@@ -134,4 +151,4 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     return out
 
 
-__all__ = ["ClosedLoopConfig", "closed_loop_errors"]
+__all__ = ["ClosedLoopConfig", "HARDWARE_OBSERVE_S", "closed_loop_errors", "resolved_observe_s"]

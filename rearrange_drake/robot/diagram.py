@@ -98,7 +98,7 @@ def MakeRearrangementDiagram(scenario, *, meshcat=None, hardware: bool = False, 
                           period_s=config.period_s, **loop_kwargs)
     else:
         extra = {} if so_far is None else {"so_far": so_far}
-        loop = RearrangementPlanner(config=config, seed=scenario.seed, **extra, **loop_kwargs)
+        loop = RearrangementPlanner(config=config, seed=scenario.seed, hardware=hardware, **extra, **loop_kwargs)
     builder.AddNamedSystem("planner", loop)
 
     if not hardware:

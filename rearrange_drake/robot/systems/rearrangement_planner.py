@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from ...core.planning.replanning import LoopMemory, Replanner, ReplanSettings
-from ..closed_loop_config import ClosedLoopConfig
+from ..closed_loop_config import ClosedLoopConfig, resolved_observe_s
 from .push_loop import PushLoop, RunSoFar
 
 
@@ -52,20 +52,22 @@ class RearrangementPlanner(PushLoop):
     abstract PushStatus; ``push_command``: abstract PushCommand (SI, world frame);
     ``planner_status``: abstract PlannerStatus. ``task``: goals resolved once for the run;
     ``config``: :class:`ClosedLoopConfig`; ``seed`` seeds every plan (plan k: ``[seed, k]``).
-    ``so_far``: a resumed run's :class:`RunSoFar` (its caps, replan and repair counters, and
+    ``hardware``: the estimates come from real cameras (``config.observe_s`` None then averages
+    :data:`~rearrange_drake.robot.closed_loop_config.HARDWARE_OBSERVE_S`). ``so_far``: a resumed run's :class:`RunSoFar` (its caps, replan and repair counters, and
     so the plans' seeds, go on from it; the first plan from this diagram's first estimate gets
     the first plan's budget). Call :meth:`warmup` before simulating so that the first plan does not include the
     surrogate's kernel loading.
     """
 
     def __init__(self, *, task, meters_per_unit: float, table_xy_bounds_m, config: ClosedLoopConfig | None = None,
-                 seed: int = 0, so_far: RunSoFar = RunSoFar()):
+                 seed: int = 0, so_far: RunSoFar = RunSoFar(), hardware: bool = False):
         config = config or ClosedLoopConfig()
         super().__init__(task=task, meters_per_unit=meters_per_unit, table_xy_bounds_m=table_xy_bounds_m,
                          settle_s=config.settle_s, first_estimate_timeout_s=config.first_estimate_timeout_s,
                          max_unseen_s=config.max_unseen_s, max_pushes=config.max_pushes,
                          max_sim_time_s=config.max_sim_time_s, period_s=config.period_s,
-                         confirm_s=config.confirm_s, observe_s=config.observe_s, so_far=so_far)
+                         confirm_s=config.confirm_s,
+                         observe_s=resolved_observe_s(config, hardware=hardware), so_far=so_far)
         self.config = config
         self.settings = replan_settings(config, meters_per_unit=meters_per_unit, problem=task.problem,
                                         table_xy_bounds_m=table_xy_bounds_m)
