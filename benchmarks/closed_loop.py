@@ -468,6 +468,8 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "sorting-24 --variant apriltag-noise --modes closed",
          "python benchmarks/closed_loop.py planar --trials 20 --problems singulate-33,separate-25,character,"
          "sorting-24 --variant no-confirm",
+         "python benchmarks/closed_loop.py planar --trials 20 --problems separate-25,character,singulate-33,"
+         "sorting-24 --variant observe-0.5 --modes closed",
          "python benchmarks/closed_loop.py report",
          "```", "",
          f"- Machine: {machine.get('cpu', '?')}, {machine.get('nproc', '?')} cores (`nproc`), Python "
