@@ -86,6 +86,7 @@ def one_run(scenario: str, estimator: str, seed: int, extra: list[str]) -> dict:
                                           "goal_yaw_error_deg")})
         rec["planning_wall_s"] = round(sum(p["planning_wall_s"] or 0 for p in pushes), 2)
         rec["segments"] = len(d.get("segments") or [None])  # more than 1: resumed
+        rec["wall_s"] = d.get("wall_time_s", rec["wall_s"])  # all parts (a resumed run's process ran only the last)
         rec["faults"] = sorted({p["fault"] for p in pushes if p["fault"]})
     return rec
 
@@ -118,8 +119,8 @@ def cmd_run(args) -> int:
 def cmd_report(args) -> int:
     rows = [json.loads(line) for line in Path(args.out).read_text().splitlines() if line.strip()]
     print("| scenario | estimator | seed | solved | at goal | pushes | replans | repairs | aborted | "
-          "simulated s | wall s | goal error mean / max (mm) | yaw error mean (deg) | reason |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "simulated s | wall s | goal error mean / max (mm) | yaw error mean (deg) | parts | reason |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in sorted(rows, key=lambda r: (r["scenario"], r["estimator"], r["seed"])):
         pe = r.get("goal_position_error_mm") or {}
         ye = r.get("goal_yaw_error_deg") or {}
@@ -127,7 +128,8 @@ def cmd_report(args) -> int:
         print(f"| {r['scenario']} | {r['estimator']} | {r['seed']} | {'yes' if r.get('solved') else 'no'} | "
               f"{r.get('final_objects_at_goal')}/{r.get('num_objects')} | {r.get('pushes_sent')} | {r.get('replans')} | "
               f"{r.get('repairs')} | {r.get('pushes_aborted')} | {fmt(r.get('sim_time_s'))} | {fmt(r.get('wall_s'))} | "
-              f"{fmt(pe.get('mean'))} / {fmt(pe.get('max'))} | {fmt(ye.get('mean'))} | {r.get('reason') or ''} |")
+              f"{fmt(pe.get('mean'))} / {fmt(pe.get('max'))} | {fmt(ye.get('mean'))} | {r.get('segments', 1)} | "
+              f"{r.get('reason') or ''} |")
     by = {}
     for r in rows:
         by.setdefault((r["scenario"], r["estimator"]), []).append(bool(r.get("solved")))
