@@ -86,7 +86,8 @@ def one_run(scenario: str, estimator: str, seed: int, extra: list[str]) -> dict:
                                           "goal_yaw_error_deg")})
         rec["planning_wall_s"] = round(sum(p["planning_wall_s"] or 0 for p in pushes), 2)
         rec["segments"] = len(d.get("segments") or [None])  # more than 1: resumed
-        rec["wall_s"] = d.get("wall_time_s", rec["wall_s"])  # all parts (a resumed run's process ran only the last)
+        if rec["segments"] > 1:  # all parts (this process ran only the last)
+            rec["wall_s"] = d.get("wall_time_s", rec["wall_s"])
         rec["faults"] = sorted({p["fault"] for p in pushes if p["fault"]})
     return rec
 

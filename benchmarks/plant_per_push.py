@@ -50,19 +50,13 @@ def _plan(path: str | None) -> tuple[dict, str]:
 
 
 def _scenario(name: str, setting: dict):
-    import yaml
+    from push_cycle import _set  # this folder's script: a dotted scenario field set from YAML text
 
     from rearrange_drake.robot.scenario import LoadScenario
 
     scenario = LoadScenario(filename=name)
     for dotted, value in setting.items():
-        obj = scenario
-        *head, last = dotted.split(".")
-        for k in head:
-            obj = getattr(obj, k)
-        if not hasattr(obj, last):
-            raise SystemExit(f"plant_per_push: no scenario field {dotted}")
-        setattr(obj, last, yaml.safe_load(json.dumps(value)))
+        _set(scenario, dotted, json.dumps(value))  # JSON is YAML
     return scenario
 
 
@@ -90,14 +84,11 @@ def _outcome(records) -> str:
     return "aborted:" + records[0].fault if records[0].fault else "done"
 
 
-def _yaw(X: np.ndarray) -> np.ndarray:
-    w, x, y, z = X[:, 3], X[:, 4], X[:, 5], X[:, 6]
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
 def _diff(a: np.ndarray, b: np.ndarray, period: float) -> dict:
+    from rearrange_drake.robot.resume import planar_poses_m
+
     pos = np.linalg.norm(a[:, :2] - b[:, :2], axis=1) * 1e3
-    d = (_yaw(a) - _yaw(b) + period / 2) % period - period / 2
+    d = (planar_poses_m(a)[:, 2] - planar_poses_m(b)[:, 2] + period / 2) % period - period / 2
     yaw = np.degrees(np.abs(d))
     return {"mean_mm": float(pos.mean()), "max_mm": float(pos.max()), "max_yaw_deg": float(yaw.max())}
 

@@ -159,7 +159,7 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None, 
     heights = block_heights_tilts(diagram, simulator.get_context())
     tracks_flat = heights is not None
     flat_events: list[dict] = []
-    not_flat_before: list[int] = not_flat_ids(heights) if tracks_flat and resume is not None else []
+    not_flat_before: list[int] = not_flat_ids(heights) if tracks_flat else []  # (a resumed run may start tipped)
     boundary: dict = {}  # the true block poses at the last push boundary (resume_state)
 
     def report(outcome_like) -> dict:

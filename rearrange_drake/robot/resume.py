@@ -187,15 +187,21 @@ def ResumedSpec(spec, resume: Resume):
     return SpecWithBlockPoses(spec, resume.block_transforms_m)
 
 
+def planar_poses_m(transforms_m: np.ndarray) -> np.ndarray:
+    """(n, 3) x_m, y_m and yaw (rad, of each block's x axis about world z, as
+    :class:`~rearrange_drake.robot.systems.block_poses.BlockPoses` reports it) from (n, 7)
+    x, y, z (m), quaternion w, x, y, z."""
+    X = np.asarray(transforms_m, dtype=np.float64)
+    w, qx, qy, qz = X[:, 3], X[:, 4], X[:, 5], X[:, 6]
+    return np.column_stack([X[:, 0], X[:, 1], np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))])
+
+
 def SpecWithBlockPoses(spec, transforms_m: np.ndarray):
     """``spec`` with its blocks starting at ``transforms_m`` ((n, 7) x, y, z (m), quaternion
     w, x, y, z): the full poses for the station, the planar ones (x, y and yaw about world z)
     for the task's initial state; the goals stay the ones resolved for the run."""
     X = np.asarray(transforms_m, dtype=np.float64)
-    w, qx, qy, qz = X[:, 3], X[:, 4], X[:, 5], X[:, 6]
-    # yaw of each block's x axis about world z, as BlockPoses reports it
-    yaw = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    planar_m = np.column_stack([X[:, 0], X[:, 1], yaw])
+    planar_m = planar_poses_m(X)
     task = Task(problem=spec.task.problem, initial_state=spec.to_problem(planar_m), goals=spec.task.goals)
     return replace(spec, task=task, initial_block_poses_m=planar_m, initial_block_transforms_m=X.copy())
 
@@ -241,5 +247,5 @@ def shift_segment_log(resume: Resume, log: dict) -> dict:
     return out
 
 
-__all__ = ["LoadRunLog", "MAX_RUN_LOG_BYTES", "Resume", "ResumedSpec", "SpecWithBlockPoses", "resume_state",
-           "shift_segment_log"]
+__all__ = ["LoadRunLog", "MAX_RUN_LOG_BYTES", "Resume", "ResumedSpec", "SpecWithBlockPoses", "planar_poses_m",
+           "resume_state", "shift_segment_log"]

@@ -102,12 +102,12 @@ _HALF_SPACE_WARNING = _DropDrakeMessage("half spaces are not currently supported
 
 
 def _add_blocks(plant, spec, cache_dir):
-    """One block per BlockSpec, resting on the table at its initial pose; returns the bodies."""
+    """One block per BlockSpec at its initial pose (resting flat, or the full pose of
+    ``spec.initial_block_transforms_m``); returns the bodies."""
+    from pydrake.common.eigen_geometry import Quaternion
     from pydrake.math import RigidTransform, RotationMatrix
 
     from .block_models import AddBlock
-
-    from pydrake.common.eigen_geometry import Quaternion
 
     full = spec.initial_block_transforms_m
     bodies = []
