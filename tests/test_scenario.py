@@ -17,7 +17,7 @@ def test_shipped_scenarios_load(name):
     spec = ResolveStationSpec(scenario)
     assert spec.meters_per_unit == 0.001  # real-scale mm problems
     assert spec.problem.num_blocks == len(spec.blocks) == (4 if name == "smoke" else 32)
-    assert scenario.plant_config.time_step == 0.002
+    assert scenario.plant_config.time_step == 0.004
     assert scenario.plant_config.discrete_contact_approximation == "lagged"
     assert scenario.plant_config.contact_model == "hydroelastic_with_fallback"
     assert set(scenario.cameras) == {"under_table"}

@@ -52,7 +52,7 @@ def test_ports_names_and_sizes(smoke, cache_dir):
     plant = station.GetSubsystemByName("plant")
     assert plant.HasModelInstanceNamed("iiwa")
     assert all(plant.HasBodyNamed(f"block_{k}") for k in range(4))
-    assert plant.time_step() == 0.002
+    assert plant.time_step() == 0.004
 
     systems = {s.get_name() for s in station.GetSystems()}
     assert not any("LcmPublisher" in name or "image_to_lcm" in name for name in systems)  # images on demand only

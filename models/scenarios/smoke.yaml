@@ -14,7 +14,7 @@ block:
 pusher:
   return_home: false  # straight from one push to the next (the closed loop needs no home)
 plant_config:
-  time_step: 0.002
+  time_step: 0.004  # 2.2x less CPU than 2 ms; push by push within 0.82 mm of it (benchmarks/sim_speed.md)
   discrete_contact_approximation: lagged
   contact_model: hydroelastic_with_fallback
 cameras:

@@ -1,5 +1,5 @@
 # Tiny closed-loop scenario: 2 one-inch blocks, each a push or two from its goal
-# (models/problems/tiny-2.yaml), in the smoke scenario's station (default arm, 2 ms lagged
+# (models/problems/tiny-2.yaml), in the smoke scenario's station (default arm, 4 ms lagged
 # plant, the camera under the table). For tests and the closed-loop tutorial:
 # `rearrange run tiny --estimator ground_truth` solves it in a few pushes.
 problem: ../problems/tiny-2.yaml
@@ -15,7 +15,7 @@ block:
 pusher:
   return_home: false  # straight from one push to the next (the closed loop needs no home)
 plant_config:
-  time_step: 0.002
+  time_step: 0.004  # 2.2x less CPU than 2 ms; push by push within 0.82 mm of it (benchmarks/sim_speed.md)
   discrete_contact_approximation: lagged
   contact_model: hydroelastic_with_fallback
 cameras:

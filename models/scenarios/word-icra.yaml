@@ -16,7 +16,7 @@ block:
   hydroelastic_modulus_pa: 5.0e+6
   hunt_crossley_dissipation_s_per_m: 5.0
 plant_config:
-  time_step: 0.002
+  time_step: 0.004  # 2.2x less CPU than 2 ms; push by push within 0.82 mm of it (benchmarks/sim_speed.md)
   discrete_contact_approximation: lagged
   contact_model: hydroelastic_with_fallback
 pusher:

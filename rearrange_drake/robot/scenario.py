@@ -7,7 +7,7 @@ Example (``models/scenarios/smoke.yaml``)::
     problem: sorting-32
     seed: 0
     block: {mass_kg: 0.03}
-    plant_config: {time_step: 0.002, discrete_contact_approximation: lagged}
+    plant_config: {time_step: 0.004, discrete_contact_approximation: lagged}
     cameras:
       under_table: {width: 640, height: 480, ...}
 
@@ -62,7 +62,8 @@ class BlockPhysics:
     SAP-family approximations (sap, similar, lagged). ``collision_shape``: ``box`` (a Drake
     Box) or ``convex`` (the cube as a Convex mesh: the same pressure field with fewer contact
     polygons); the collision geometry is ``collision_height_trim_m`` shorter than the cube
-    (Drake issue #22213: a perfect cube can rattle on a plane; 1e-4 m is the issue's remedy).
+    (Drake issue #22213: a perfect cube can rattle on a plane, and 1e-4 m is the issue's remedy;
+    no rattle was seen here at 2 or 4 ms, so the default is 0: ``benchmarks/sim_speed.md``).
     """
 
     mass_kg: float = 0.03
@@ -74,7 +75,7 @@ class BlockPhysics:
     hunt_crossley_dissipation_s_per_m: float = 5.0
     relaxation_time_s: Optional[float] = None
     collision_shape: str = "box"
-    collision_height_trim_m: float = 1e-4
+    collision_height_trim_m: float = 0.0
 
 
 @dc.dataclass
@@ -143,7 +144,7 @@ class PusherConfig:
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
-    return MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="lagged",
+    return MultibodyPlantConfig(time_step=0.004, discrete_contact_approximation="lagged",
                                 contact_model="hydroelastic_with_fallback")
 
 
@@ -160,9 +161,11 @@ class Scenario:
     - ``meters_per_unit``: metres per problem length unit (None: the problem's own
       ``units.meters_per_unit``; 0.001 for mm problems, 0.00635 for paper-unit problems).
     - ``block``, ``table``, ``arm``, ``pusher``: see their classes.
-    - ``plant_config``: Drake's MultibodyPlantConfig (time step 2 ms, ``lagged``, hydroelastic
-      with fallback by default; the alternatives' speed and accuracy are compared in
-      ``benchmarks/sim_speed.md`` and ``benchmarks/time_step_check.md``).
+    - ``plant_config``: Drake's MultibodyPlantConfig (time step 4 ms, ``lagged``, hydroelastic
+      with fallback by default: 2.2 times less CPU than 2 ms with 32 blocks, and push by push
+      from identical states within 0.82 mm mean of it with no push's outcome changed; the
+      alternatives' speed and accuracy are compared in ``benchmarks/sim_speed.md`` and
+      ``benchmarks/time_step_check.md``).
     - ``cameras``: name -> CameraConfig (applied with ApplyCameraConfig; the config's ``name``
       is set to the key).
     - ``estimator``: ``ground_truth`` or ``apriltag`` (the station's ``estimated_poses``).
