@@ -549,6 +549,34 @@ def test_the_diagram_builds_in_simulation_in_hardware_mode_and_with_a_plan():
     np.testing.assert_allclose(player.steps[0].state, steps[0].state)
 
 
+def test_with_apriltags_the_simulated_diagram_estimates_only_between_pushes():
+    from pydrake.common.value import AbstractValue
+
+    from rearrange_drake.robot.diagram import MakeRearrangementDiagram
+    from rearrange_drake.robot.scenario import LoadScenario
+    from rearrange_drake.robot.systems.estimation_gate import EstimationGate
+    from rearrange_drake.robot.systems.push_controller import PushStatus
+
+    gate = EstimationGate()
+    ctx = gate.CreateDefaultContext()
+    out = gate.GetOutputPort("estimation_enabled")
+    assert out.Eval(ctx)[0] == 1.0  # unconnected: on
+    for mode, enabled in (("idle", 1.0), ("busy", 0.0), ("done", 1.0), ("aborted", 1.0)):
+        gate.GetInputPort("push_status").FixValue(ctx, AbstractValue.Make(PushStatus(mode=mode)))
+        assert out.Eval(ctx)[0] == enabled, mode
+
+    scenario = LoadScenario(filename="tiny")
+    assert "estimation_gate" not in {s.get_name() for s in MakeRearrangementDiagram(scenario).GetSystems()}
+    scenario.estimator = "apriltag"
+    diagram = MakeRearrangementDiagram(scenario)
+    assert "estimation_gate" in {s.get_name() for s in diagram.GetSystems()}
+    station = diagram.GetSubsystemByName("station")
+    assert "estimation_enabled" in _port_names(station, "input")
+    assert _port_names(diagram, "input") == set()  # connected inside, to the gate
+    scenario.closed_loop.estimate_while_pushing = True
+    assert "estimation_gate" not in {s.get_name() for s in MakeRearrangementDiagram(scenario).GetSystems()}
+
+
 def test_the_diagram_rejects_a_bad_closed_loop_setting():
     from rearrange_drake.core.errors import InputError
     from rearrange_drake.robot.diagram import MakeRearrangementDiagram

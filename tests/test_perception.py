@@ -456,6 +456,33 @@ def test_apriltag_estimator_system_never_stalls(rng):
     assert math.dist(est.pose(blocks[0][0])[:2], blocks[0][1:3]) < 1e-3
 
 
+def test_apriltag_estimator_reads_no_image_while_disabled(rng):
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.sensors import ImageRgba8U
+
+    from rearrange_drake.robot.perception.estimator import AprilTagPoseEstimator
+
+    blocks = random_blocks(rng, 2)
+    system = AprilTagPoseEstimator([UNDER], [0, 1], L)
+    sim = Simulator(system)
+    ctx = sim.get_mutable_context()
+    image, enabled = system.get_input_port(0), system.GetInputPort("enabled")
+    image.FixValue(ctx, AbstractValue.Make(_rgba(render_tags(UNDER, blocks, face="bottom", plane_z_m=0.0,
+                                                             block_size_m=L))))
+    sim.Initialize()  # unconnected "enabled": always on
+    assert system.GetOutputPort("estimated_poses").Eval(ctx).seen_now.all()
+    # disabled, an image of the wrong size is never read (it would raise), and nothing changes
+    image.FixValue(ctx, AbstractValue.Make(ImageRgba8U(8, 8)))
+    enabled.FixValue(ctx, [0.0])
+    sim.AdvanceTo(0.35)
+    est = system.GetOutputPort("estimated_poses").Eval(ctx)
+    assert est.time_s == 0.0 and est.seen_now.all()
+    enabled.FixValue(ctx, [1.0])
+    with pytest.raises(ValueError, match="image is 8x8"):
+        sim.AdvanceTo(0.45)
+
+
 def test_ground_truth_estimator_and_wiring():
     from types import SimpleNamespace
 

@@ -83,6 +83,11 @@ class ClosedLoopConfig:
     - ``max_unseen_s``: a block seen before but not for this long fails the run (tipped over,
       lifted or carried out of view); shorter gaps keep its last estimate.
     - ``period_s``: how often the planner system checks its inputs.
+    - ``estimate_while_pushing`` (simulation): keep the AprilTag estimator rendering and
+      estimating while a push executes. False (default): it estimates only while no push is
+      executing (:class:`~rearrange_drake.robot.systems.estimation_gate.EstimationGate`), since
+      the loop decides from estimates made after a push ends; this skips most of the renders.
+      Ignored on hardware and with the ``ground_truth`` estimator.
     """
 
     algorithm: str = "ils"
@@ -107,6 +112,7 @@ class ClosedLoopConfig:
     first_estimate_timeout_s: float = 5.0
     max_unseen_s: float = 30.0
     period_s: float = 0.05
+    estimate_while_pushing: bool = False
 
 
 def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:

@@ -14,7 +14,10 @@ Subsystems: ``station`` (:func:`~rearrange_drake.robot.station.MakeRearrangement
 ``estimated_poses`` come from the scenario's estimator), ``planner`` (a
 :class:`~rearrange_drake.robot.systems.rearrangement_planner.RearrangementPlanner`, or with
 ``plan=`` a :class:`~rearrange_drake.robot.systems.plan_player.PlanPlayer` replaying the plan
-open loop), ``push_controller``, and with a Meshcat a ``meshcat_visualizer``.
+open loop), ``push_controller``, with a Meshcat a ``meshcat_visualizer``, and in simulation with
+the ``apriltag`` estimator an ``estimation_gate``
+(:class:`~rearrange_drake.robot.systems.estimation_gate.EstimationGate`: no renders while a push
+executes, unless ``closed_loop.estimate_while_pushing``).
 
 Exported ports: outputs ``planner_status``, ``push_command``, ``push_status``; in simulation also
 ``block_poses`` (ground truth, 3n: x_m, y_m, yaw_rad). On hardware (``hardware=True``) the
@@ -113,6 +116,12 @@ def MakeRearrangementDiagram(scenario, *, meshcat=None, hardware: bool = False, 
         builder.Connect(ctrl.GetOutputPort("push_status"), loop.GetInputPort("push_status"))
         builder.Connect(station.GetOutputPort("contact_results"), ctrl.GetInputPort("contact_results"))
         builder.Connect(station.GetOutputPort("estimated_poses"), loop.GetInputPort("estimated_poses"))
+        if station.HasInputPort("estimation_enabled") and not config.estimate_while_pushing:
+            from .systems.estimation_gate import EstimationGate
+
+            gate = builder.AddNamedSystem("estimation_gate", EstimationGate())
+            builder.Connect(ctrl.GetOutputPort("push_status"), gate.GetInputPort("push_status"))
+            builder.Connect(gate.GetOutputPort("estimation_enabled"), station.GetInputPort("estimation_enabled"))
         builder.ExportOutput(station.GetOutputPort("block_poses"), "block_poses")
         if meshcat is not None:
             from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams

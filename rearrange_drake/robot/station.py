@@ -12,7 +12,9 @@ Simulation only: ``block_poses`` (3n: x_m, y_m, yaw_rad per block in id order, g
 ``estimated_poses`` (abstract ``EstimatedPoses`` from the estimator chosen by
 ``scenario.estimator``, :func:`rearrange_drake.robot.perception.wiring.AddPoseEstimator`),
 ``contact_results``, ``query_object``, ``body_poses``, ``iiwa.state_estimated`` (14: q, v),
-and per camera ``<name>.rgb_image`` / ``<name>.depth_image_32f``. Hardware only: output
+and per camera ``<name>.rgb_image`` / ``<name>.depth_image_32f``; with the ``apriltag``
+estimator, input ``estimation_enabled`` (1; unconnected: the estimator runs at every period,
+else only while it is > 0.5). Hardware only: output
 ``iiwa.time_measured`` (s, the robot's clock) and input ``iiwa.command_enabled`` (1; no command
 is sent while it is <= 0.5).
 
@@ -259,8 +261,10 @@ def _make_sim_station(spec, *, meshcat, block_cache_dir):
     for name, config, sensor in cameras:
         builder.ExportOutput(sensor.GetOutputPort("color_image"), f"{name}.rgb_image")
         builder.ExportOutput(sensor.GetOutputPort("depth_image_32f"), f"{name}.depth_image_32f")
-    builder.ExportOutput(_add_estimator(builder, spec, poses.GetOutputPort("block_poses"), cameras),
-                         "estimated_poses")
+    estimated = _add_estimator(builder, spec, poses.GetOutputPort("block_poses"), cameras)
+    builder.ExportOutput(estimated, "estimated_poses")
+    if estimated.get_system().HasInputPort("enabled"):
+        builder.ExportInput(estimated.get_system().GetInputPort("enabled"), "estimation_enabled")
     if meshcat is not None:
         ApplyVisualizationConfig(config=scenario.visualization, builder=builder, lcm_buses=lcm_buses, plant=plant,
                                  scene_graph=scene_graph, meshcat=meshcat)

@@ -43,11 +43,16 @@ class AprilTagPoseEstimator(LeafSystem):
         name: AprilTagPoseEstimator
         input_ports:
         - <camera_name>.rgb_image (one per camera)
+        - enabled (optional)
         output_ports:
         - estimated_poses
 
     ``<camera_name>.rgb_image``: ImageRgba8U from the camera of that name (the same name as the
     station's image output, so ports connect by name; unconnected ones are skipped).
+    ``enabled`` (1; unconnected: always): an update at which it is <= 0.5 reads no image and
+    changes nothing. Simulated cameras render only when their image is read, so a closed loop
+    that needs estimates only between pushes saves the renders of every push
+    (:class:`~rearrange_drake.robot.systems.estimation_gate.EstimationGate`).
     ``estimated_poses``: EstimatedPoses (ids in ``block_ids`` order), computed from the state.
 
     Every ``period_s`` (and at initialization) it detects tag36h11 markers in each image (ArUco,
@@ -87,6 +92,7 @@ class AprilTagPoseEstimator(LeafSystem):
         for name in self._views:
             self._image_ports[name] = self.DeclareAbstractInputPort(f"{name}.rgb_image",
                                                                     AbstractValue.Make(ImageRgba8U()))
+        self._enabled_port = self.DeclareVectorInputPort("enabled", BasicVector(1))
         initial = EstimatedPoses.never_seen(self._ids)
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
@@ -112,6 +118,10 @@ class AprilTagPoseEstimator(LeafSystem):
                               detector=self._detector, **self._options)
 
     def _update(self, context, state):
+        previous = context.get_abstract_state(self._state_index).get_value()
+        if self._enabled_port.HasValue(context) and not self._enabled_port.Eval(context)[0] > 0.5:
+            state.get_mutable_abstract_state(self._state_index).set_value(previous)
+            return
         images = {}
         for name, port in self._image_ports.items():
             if not port.HasValue(context):
@@ -125,7 +135,6 @@ class AprilTagPoseEstimator(LeafSystem):
                                  f"the camera model says {cam.width}x{cam.height}")
             images[name] = img.data
         frame = self.estimate_images(images)
-        previous = context.get_abstract_state(self._state_index).get_value()
         state.get_mutable_abstract_state(self._state_index).set_value(
             fold_frame(previous, context.get_time(), frame))
 
