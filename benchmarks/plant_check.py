@@ -23,9 +23,12 @@ with the keys of ``benchmarks/sim_speed.py --setting`` (``time_step``, ``approxi
 ``table``, ``block_shape``, ``trim``). Results are rewritten atomically after every push; a
 rerun with the same ``--json``, plan and settings continues where it stopped.
 
+The default is the scenario's plant (``--scenario``). The committed results ran when the
+default was 2 ms with a 0.1 mm trim; that plant is now the scenario ``sorting-32-2ms``.
+
 Usage (from the repository root)::
 
-    nice -n 5 python benchmarks/plant_check.py --pushes 50 \\
+    nice -n 5 python benchmarks/plant_check.py --scenario sorting-32-2ms --pushes 50 \\
         --setting '{"time_step": 0.004, "trim": 0.0}' --json benchmarks/results/plant_check.json
     python benchmarks/plant_check.py --report benchmarks/results/plant_check.json
 """

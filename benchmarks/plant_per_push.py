@@ -15,10 +15,15 @@ push after it. This script separates the plant's own difference from that cascad
    positions (mm) and yaws (deg) against the default's result from the same state, and
    whether the outcome (done / aborted: fault) differs; CPU seconds per simulated second.
 
+"The default settings" are the scenario file's. The committed result
+(``results/plant_per_push.json``) ran when they were 2 ms with a 0.1 mm collision trim; since
+then the default is 4 ms without the trim, so the same comparison now is ``--scenario
+sorting-32-2ms`` (that older plant) with the 4 ms setting below.
+
 Usage (from the repository root; the plan is made with ``rearrange plan sorting-32 --seed 0``
 if not given)::
 
-    python benchmarks/plant_per_push.py --pushes 50 \\
+    python benchmarks/plant_per_push.py --scenario sorting-32-2ms --pushes 50 \\
         --setting '{"plant_config.time_step": 0.004, "block.collision_height_trim_m": 0.0}' \\
         --json benchmarks/results/plant_per_push.json
 """

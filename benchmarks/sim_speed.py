@@ -1,7 +1,9 @@
 """Simulation speed of the Drake station: wall seconds per simulated second.
 
-For 8, 32 and 100 blocks with the arm, at the default settings (time step 2 ms, ``lagged``,
-hydroelastic with fallback, table contact a rigid half space): the arm either holds its home
+For 8, 32 and 100 blocks with the arm, at the default settings (``lagged``, hydroelastic with
+fallback, table contact a rigid half space; time step 4 ms without the collision trim since
+the change recorded in ``sim_speed.md``, 2 ms with a 0.1 mm trim in the results before it,
+which ``--setting '{"time_step": 0.002, "trim": 0.0001}'`` reproduces): the arm either holds its home
 posture, or moves (a joint-space sinusoid in free space above the blocks: joint 1 +-0.4 rad,
 joint 2 +-0.1 rad, period 2 s), or pushes. Holding and moving drive the station alone. Pushing
 is the rearrangement diagram (``rearrange_drake.robot.diagram.MakeRearrangementDiagram`` with

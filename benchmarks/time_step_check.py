@@ -8,8 +8,9 @@ PlanPlayer replays the pushes open loop through the PushController, ground-truth
 once per plant setting, executes the same pushes into the cluster (sampled by the planner's
 PushSampler from the initial state, seeded), and reports per setting the CPU seconds per
 simulated second (from 0.1 s until the player has observed the last push, settle included)
-and the final block poses' difference from the default setting (2 ms, 0.1 mm
-collision-height trim). Then 2 s more with the arm holding (the player done, no command): the
+and the final block poses' difference from the reference setting (2 ms, 0.1 mm
+collision-height trim: the scenario default when this check was made; the default is now
+4 ms without the trim, the third setting). Then 2 s more with the arm holding (the player done, no command): the
 largest resting-block drift.
 """
 
@@ -23,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-SETTINGS = {"default (2 ms, trim 0.1 mm)": {},
+REFERENCE = "2 ms, trim 0.1 mm (the default until the 4 ms change)"
+SETTINGS = {REFERENCE: {"time_step": 0.002, "trim": 1e-4},
             "4 ms, trim 0.1 mm": {"time_step": 0.004},
             "4 ms, no trim": {"time_step": 0.004, "trim": 0.0}}
 
@@ -105,7 +107,7 @@ def main() -> int:
         results[name] = run(setting, pushes)
         print(f"{name}: {results[name]['cpu_s_per_sim_s']:.2f} CPU s per sim s, pushes {results[name]['modes']}",
               flush=True)
-    ref = np.array(results["default (2 ms, trim 0.1 mm)"]["final"])
+    ref = np.array(results[REFERENCE]["final"])
     print("\n| setting | CPU s / sim s | block position vs default: mean / max (mm) | yaw vs default max (deg) "
           "| resting drift over 2 s (mm) |")
     print("|---|---|---|---|---|")

@@ -1,5 +1,5 @@
 # Smoke-test scenario: 4 one-inch blocks apart on the table (models/problems/smoke-4.yaml),
-# the default arm, the default plant (2 ms, lagged), the shipped camera under the table.
+# the default arm, the default plant (4 ms, lagged), the shipped camera under the table.
 # Load with rearrange_drake.robot.scenario.LoadScenario(filename="smoke").
 problem: ../problems/smoke-4.yaml
 seed: 0
