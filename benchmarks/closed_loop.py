@@ -80,8 +80,6 @@ VARIANTS = {
     "no-confirm": {"confirm_s": 0.0},
     # decide from the average of the estimates of 0.5 s (5 frames) after each push settles
     "observe-0.5": {"observe_s": 0.5},
-    # drop up to 3 random pushes at the plan's head that the re-simulated plan does not need
-    "drop-random-3": {"drop_random_head": 3},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00
@@ -204,7 +202,6 @@ def run_one(spec: dict) -> dict:
         "aborted": int(status.pushes_aborted),
         "replans": int(status.replans),
         "repairs": int(status.repairs),
-        "random_pushes": sum(1 for r in recs if not r.greedy),
         "unconfirmed": int(status.unconfirmed),
         "kinds": dict(kinds),
         "faults": dict(faults),

@@ -259,30 +259,6 @@ def test_follow_within_the_deviation():
     assert d3.deviation == pytest.approx(0.8 * DEV)
 
 
-@pytest.mark.parametrize("drop", [0, 3])
-def test_random_pushes_at_the_plans_head_are_dropped_when_the_plan_does_not_need_them(drop):
-    from rearrange_drake.core.planning.actions import Push
-    from rearrange_drake.core.planning.policy import PlanStep
-
-    task = fixed_problem(POSES).make_task(0)
-    r = replanner(task, drop_random_head=drop)
-    d, mem = r.start(task.initial_state)
-    assert d.kind == "replan" and d.step.push.greedy and len(d.plan) >= 1
-    x = d.step.state
-    # two random pushes through empty space in front of the rest of the plan
-    idle = Push((-14.0, -14.0, 0.0), (0.0, 1.0), 2.0, False, 0)
-    res = r.planner.engine.push(x, idle.start, idle.direction, 2.0, greedy=False)
-    assert res.valid and np.allclose(res.state, x)
-    idle_step = PlanStep(idle, res.distance, res.state, res.cost)
-    d2, _ = r.after_push(x, replace(mem, plan=(idle_step, idle_step) + d.plan), aborted=False)
-    assert d2.kind == "follow"
-    if drop:
-        assert d2.step.push == d.plan[0].push and d2.step.push.greedy
-        assert [st.push for st in d2.plan] == [st.push for st in d.plan[1:]]
-    else:
-        assert d2.step is idle_step and d2.plan[0] is idle_step
-
-
 @pytest.mark.parametrize("repair", [True, False])
 def test_a_diverged_state_is_repaired_or_replanned(repair):
     # plans kept as found: a shortened plan has no slack left for the nudge below to leave it

@@ -14,7 +14,7 @@ from rearrange_drake.core.planning.actions import Push
 from rearrange_drake.core.planning.metrics import path_lengths
 from rearrange_drake.core.planning.planner import Planner
 from rearrange_drake.core.planning.policy import PlanStep
-from rearrange_drake.core.planning.shorten import drop_random_head, prune, resimulate
+from rearrange_drake.core.planning.shorten import prune, resimulate
 from rearrange_drake.core.problem import check_planner_value
 
 SORT = [{"name": "red", "count": 4}, {"name": "blue", "count": 4}]
@@ -86,35 +86,6 @@ def test_prune_drops_a_push_the_plan_does_not_need():
     assert all(st.push != idle for st in pruned)
     again = resimulate(planner.engine, goals, x0, pruned)
     assert len(again) == len(pruned) and goals.is_terminal(again[-1].state)
-
-
-def test_a_random_push_the_plan_does_not_need_is_dropped_from_its_head_and_a_needed_one_is_kept():
-    task = _task(0)
-    planner = Planner(task)
-    result = planner.plan(seed=0, time_limit_s=20)
-    assert result.solved
-    goals, engine, x0 = Goals(task), planner.engine, task.initial_state
-    idle = Push((-15.0, 15.0, 0.0), (1.0, 0.0), 4.0, False, 0)  # through empty space
-    r = engine.push(x0, idle.start, idle.direction, 4.0, greedy=False)
-    padded = [PlanStep(idle, r.distance, r.state, r.cost)] * 2 + list(result.steps)
-    plan, dropped = drop_random_head(engine, goals, x0, padded, max_drops=3)
-    assert dropped == 2 and plan[0].push.greedy and goals.is_terminal(plan[-1].state)
-    assert len(plan) <= len(result.steps)
-    plan, dropped = drop_random_head(engine, goals, x0, padded, max_drops=1)
-    assert dropped == 1 and plan[0].push == idle
-    # a random head that does the job (the first greedy push, taken as random): without it
-    # the rest no longer reaches TERMINAL, so it stays
-    first = result.steps[0]
-    as_random = PlanStep(Push(first.push.start, first.push.direction, first.distance, False, first.push.block),
-                         first.distance, first.state, first.cost)
-    steps = [as_random] + list(result.steps[1:])
-    assert len(steps) > 1 and not goals.is_terminal(resimulate(engine, goals, x0, steps[1:])[-1].state)
-    plan, dropped = drop_random_head(engine, goals, x0, steps)
-    assert dropped == 0 and plan == steps
-    # a plan that does not reach TERMINAL keeps a random head whose removal raises its final cost
-    one = [as_random]
-    plan, dropped = drop_random_head(engine, goals, x0, one)
-    assert dropped == 0 and plan == one
 
 
 def test_planner_shortens_within_its_budget():

@@ -58,11 +58,6 @@ class ClosedLoopConfig:
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
-    - ``drop_random_head``: before a random push at the head of the plan is sent, up to this
-      many leading random pushes are dropped if the plan re-simulated without them still
-      reaches TERMINAL (or, not TERMINAL, no higher cost); 0: send them as planned. Plans carry
-      their random pushes from one warm start to the next, and the loop executes only a plan's
-      head before it replans.
 
     Execution:
 
@@ -109,7 +104,6 @@ class ClosedLoopConfig:
     goal_margin_m: float = 0.0002
     replan_shorten_time_s: float = 1.0
     prepush_clearance_m: Optional[float] = None
-    drop_random_head: int = 0
     settle_s: float = 0.2
     observe_s: Optional[float] = None
     confirm_s: float = 1.0
@@ -154,8 +148,6 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("first_estimate_timeout_s")
     nonneg("max_unseen_s", positive=True)
     nonneg("period_s", positive=True)
-    if not (isinstance(config.drop_random_head, int) and config.drop_random_head >= 0):
-        out.append(("drop_random_head", f"must be an integer >= 0, got {config.drop_random_head!r}"))
     for name in ("max_stalled_replans", "max_pushes"):
         v = getattr(config, name)
         if not (isinstance(v, int) and v >= 1):

@@ -39,7 +39,7 @@ from .actions import Push
 from .forbidden import Forbidden, pose_errors
 from .planner import Planner
 from .policy import PlanStep
-from .shorten import drop_random_head, resimulate
+from .shorten import resimulate
 
 DECISIONS = ("follow", "repair", "replan", "solved", "failed")
 
@@ -71,9 +71,6 @@ class ReplanSettings:
       bounds it, and bounds the first plan's), so that replans stay quick.
     - ``prepush_clearance``: the planner's pre-push clearance (length units) instead of the
       problem's ``planner.prepush_clearance`` (None: the problem's).
-    - ``drop_random_head``: before sending a random push at the head of the plan, drop up to
-      this many leading random pushes the plan does not need
-      (:func:`~rearrange_drake.core.planning.shorten.drop_random_head`; 0: send them).
     """
 
     algorithm: str = "ils"
@@ -90,15 +87,12 @@ class ReplanSettings:
     goal_margin: float = 0.0
     shorten_time_s: float = 1.0
     prepush_clearance: float | None = None
-    drop_random_head: int = 0
 
     def __post_init__(self):
         for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin", "goal_margin", "shorten_time_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0 and not math.isnan(v)):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
-        if not (isinstance(self.drop_random_head, int) and self.drop_random_head >= 0):
-            raise ValueError(f"drop_random_head must be an integer >= 0, got {self.drop_random_head!r}")
         if self.max_stalled_replans < 1:
             raise ValueError(f"max_stalled_replans must be >= 1, got {self.max_stalled_replans}")
 
@@ -243,10 +237,6 @@ class Replanner:
             plan, kind = steps, "replan"
         else:
             stalled = 0 if kind in ("follow", "repair") and outcome == "done" else stalled
-        if s.drop_random_head and not plan[0].push.greedy:
-            dropped, n = drop_random_head(self.planner.engine, self.goals, x, plan, max_drops=s.drop_random_head)
-            if n and dropped and not self._is_forbidden(x, dropped[0].push, forbidden):
-                plan = tuple(dropped)
         step, rest = plan[0], tuple(plan[1:])
         wall = time.perf_counter() - t0
         d = Decision(kind, step=step, plan=rest, planning_wall_s=wall, deviation=dev, deviation_rad=dev_rad,

@@ -66,30 +66,4 @@ def prune(engine: PushEngine, goals: Goals, x0: np.ndarray, steps, *, time_limit
     return plan, tries
 
 
-def drop_random_head(engine: PushEngine, goals: Goals, x: np.ndarray, steps, *,
-                     max_drops: int = 3) -> tuple[list[PlanStep], int]:
-    """Drop the random pushes at the head of ``steps`` (from ``x``) that the plan does not need.
-
-    While the first push is a random one (and at most ``max_drops`` times), re-simulate the
-    rest of the plan without it; keep the shorter plan if it still reaches TERMINAL (when the
-    plan did) or ends at no higher cost (when it did not). The closed loop executes only a
-    plan's head before it observes and may replan, and plans carry their random pushes from
-    one warm start to the next, so a random push that only the search's annealing put there
-    would otherwise be executed. Returns (the plan, the number of pushes dropped)."""
-    plan = list(steps)
-    if not plan:
-        return plan, 0
-    terminal = goals.is_terminal(plan[-1].state)
-    final = plan[-1].cost
-    drops = 0
-    while plan and not plan[0].push.greedy and drops < max_drops:
-        rest = resimulate(engine, goals, x, plan[1:])
-        if not rest:
-            break
-        if not (goals.is_terminal(rest[-1].state) if terminal else rest[-1].cost <= final + 1e-12):
-            break
-        plan, final, drops = rest, rest[-1].cost, drops + 1
-    return plan, drops
-
-
-__all__ = ["drop_random_head", "prune", "resimulate"]
+__all__ = ["prune", "resimulate"]

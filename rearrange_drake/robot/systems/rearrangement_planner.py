@@ -32,8 +32,7 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           block_margin=config.block_margin_m / mpu, pusher_bounds=pusher,
                           goal_margin=config.goal_margin_m / mpu, shorten_time_s=config.replan_shorten_time_s,
                           prepush_clearance=(None if config.prepush_clearance_m is None
-                                             else config.prepush_clearance_m / mpu),
-                          drop_random_head=config.drop_random_head)
+                                             else config.prepush_clearance_m / mpu))
 
 
 class RearrangementPlanner(PushLoop):
