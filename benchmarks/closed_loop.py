@@ -80,6 +80,8 @@ VARIANTS = {
     "no-confirm": {"confirm_s": 0.0},
     # decide from the average of the estimates of 0.5 s (5 frames) after each push settles
     "observe-0.5": {"observe_s": 0.5},
+    # each replan may spend 3 s (not 1 s) shortening a TERMINAL plan
+    "shorten-3": {"replan_shorten_time_s": 3.0},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00
@@ -202,6 +204,7 @@ def run_one(spec: dict) -> dict:
         "aborted": int(status.pushes_aborted),
         "replans": int(status.replans),
         "repairs": int(status.repairs),
+        "random_pushes": sum(1 for r in recs if not r.greedy),
         "unconfirmed": int(status.unconfirmed),
         "kinds": dict(kinds),
         "faults": dict(faults),
