@@ -82,6 +82,8 @@ VARIANTS = {
     "observe-0.5": {"observe_s": 0.5},
     # each replan may spend 3 s (not 1 s) shortening a TERMINAL plan
     "shorten-3": {"replan_shorten_time_s": 3.0},
+    # the planning budgets in wall seconds (the default in simulation counts the process's CPU)
+    "wall-clock": {"planning_clock": "wall"},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00

@@ -473,6 +473,33 @@ def test_replan_settings_are_checked():
         ReplanSettings(shorten_time_s=-1.0)
 
 
+def test_planning_budgets_count_the_clock_they_are_given():
+    import time
+
+    from rearrange_drake.core.planning.planner import Planner
+    from rearrange_drake.core.planning.replanning import CLOCKS
+
+    task = fixed_problem(POSES).make_task(0)
+    ticks = []
+
+    def clock():  # one "second" per reading: a 3 s budget allows only a few policy steps
+        ticks.append(None)
+        return float(len(ticks))
+
+    result = Planner(task, clock=clock).plan(seed=0, time_limit_s=3.0)
+    assert ticks and result.iterations <= 3 and result.planning_time_s >= 3.0
+    assert Planner(task).plan(seed=0, time_limit_s=30.0).iterations > result.iterations
+    assert CLOCKS == {"wall": time.perf_counter, "cpu": time.process_time}
+    with pytest.raises(ValueError, match="clock must be one of"):
+        ReplanSettings(clock="sundial")
+    # the closed loop counts CPU seconds in simulation and wall seconds on hardware, unless told
+    kw = dict(task=task, meters_per_unit=0.001, table_xy_bounds_m=(-0.5, 0.5, -0.4, 0.4))
+    assert RearrangementPlanner(**kw).replanner.planner.clock is time.process_time
+    assert RearrangementPlanner(**kw, hardware=True).replanner.planner.clock is time.perf_counter
+    wall = ClosedLoopConfig(planning_clock="wall")
+    assert RearrangementPlanner(**kw, config=wall).replanner.planner.clock is time.perf_counter
+
+
 def test_replans_after_the_first_shorten_for_at_most_their_own_budget():
     task = fixed_problem(POSES, planner={"shorten_time_s": 7.0}).make_task(0)
     r = Replanner(task, ReplanSettings(shorten_time_s=0.25))

@@ -33,6 +33,7 @@ def test_unknown_scenario(capsys):
     ("closed_loop: {algorithm: astar}\n", "closed_loop.algorithm"),
     ("closed_loop: {max_pushes: 0}\n", "closed_loop.max_pushes"),
     ("closed_loop: {replan_shorten_time_s: -1.0}\n", "closed_loop.replan_shorten_time_s"),
+    ("closed_loop: {planning_clock: sundial}\n", "closed_loop.planning_clock"),
     ("closed_loop: {bogus_field: 1}\n", "bogus_field"),
 ])
 def test_a_bad_closed_loop_field(tmp_path, capsys, text, key):

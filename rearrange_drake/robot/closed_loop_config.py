@@ -22,6 +22,14 @@ HARDWARE_OBSERVE_S = 0.5
 noisier than rendered ones (``ClosedLoopConfig.observe_s``)."""
 
 
+def resolved_planning_clock(config: "ClosedLoopConfig", *, hardware: bool) -> str:
+    """The clock ``config``'s planning budgets count: its ``planning_clock``, or when None
+    ``cpu`` in simulation and ``wall`` on hardware."""
+    if config.planning_clock is not None:
+        return config.planning_clock
+    return "wall" if hardware else "cpu"
+
+
 def resolved_observe_s(config: "ClosedLoopConfig", *, hardware: bool) -> float:
     """The averaging window (s) ``config`` asks for: its ``observe_s``, or when None 0 in
     simulation and :data:`HARDWARE_OBSERVE_S` on hardware."""
@@ -58,6 +66,13 @@ class ClosedLoopConfig:
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
+
+    - ``planning_clock``: what ``first_plan_time_s``, ``replan_time_s`` and
+      ``replan_shorten_time_s`` count: ``cpu`` (this process's CPU seconds: the same search
+      however loaded the machine is; simulated time stands still while the planner plans) or
+      ``wall`` (a bounded pause for a real robot). None: ``cpu`` in simulation, ``wall`` on
+      hardware. With wall budgets the closed loop's plans got worse as the machine got busier
+      (``benchmarks/closed_loop.md``).
 
     Execution:
 
@@ -104,6 +119,7 @@ class ClosedLoopConfig:
     goal_margin_m: float = 0.0002
     replan_shorten_time_s: float = 1.0
     prepush_clearance_m: Optional[float] = None
+    planning_clock: Optional[str] = None
     settle_s: float = 0.2
     observe_s: Optional[float] = None
     confirm_s: float = 1.0
@@ -148,6 +164,8 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("first_estimate_timeout_s")
     nonneg("max_unseen_s", positive=True)
     nonneg("period_s", positive=True)
+    if config.planning_clock not in (None, "cpu", "wall"):
+        out.append(("planning_clock", f"must be cpu or wall (or unset), got {config.planning_clock!r}"))
     for name in ("max_stalled_replans", "max_pushes"):
         v = getattr(config, name)
         if not (isinstance(v, int) and v >= 1):
@@ -157,4 +175,5 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     return out
 
 
-__all__ = ["ClosedLoopConfig", "HARDWARE_OBSERVE_S", "closed_loop_errors", "resolved_observe_s"]
+__all__ = ["ClosedLoopConfig", "HARDWARE_OBSERVE_S", "closed_loop_errors", "resolved_observe_s",
+           "resolved_planning_clock"]

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -74,15 +75,20 @@ class Planner:
     ymin, ymax; default the workspace) is where the pusher may go, e.g. the part of a real
     table beyond the workspace that the arm reaches; ``block_margin`` (length units) shrinks
     the region pushed blocks must stay in (a margin against model error in a closed loop).
+    ``clock``: what time limits count (default ``time.perf_counter``, wall seconds;
+    ``time.process_time`` counts this process's CPU seconds, so that a budget buys the same
+    search on a loaded machine); ``planning_time_s`` and ``shortening_time_s`` are in it.
     """
 
     def __init__(self, task: Task, *, algorithm: str = "ils", engine: str | PushEngine = "quasistatic",
                  params: PlannerParams | None = None,
-                 pusher_bounds: tuple[float, float, float, float] | None = None, block_margin: float = 0.0):
+                 pusher_bounds: tuple[float, float, float, float] | None = None, block_margin: float = 0.0,
+                 clock: Callable[[], float] = time.perf_counter):
         if algorithm not in ALGORITHMS:
             raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})")
         self.task = task
         self.algorithm = algorithm
+        self.clock = clock
         self.params = params or task.problem.planner
         self.engine = (engine if isinstance(engine, PushEngine)
                        else make_engine(engine, task, block_region=self.params.block_region))
@@ -112,10 +118,10 @@ class Planner:
                                          local_search_steps=self.params.local_search_steps, time_limit_s=time_limit_s,
                                          max_iterations=max_iterations, progress=progress,
                                          keep_states=keep_states, warm_start=warm_start,
-                                         kick_after_steps=self.params.kick_after_steps)
+                                         kick_after_steps=self.params.kick_after_steps, clock=self.clock)
         return epsilon_greedy(policy, x0, rng, greedy_probability=self.params.greedy_probability,
                               time_limit_s=time_limit_s, max_iterations=max_iterations, progress=progress,
-                              keep_states=keep_states, warm_start=warm_start)
+                              keep_states=keep_states, warm_start=warm_start, clock=self.clock)
 
     def _shorten(self, x0: np.ndarray, steps: list[PlanStep], *, seed: int, time_limit_s: float,
                  max_iterations: int | None, keep_states: bool) -> list[PlanStep]:
@@ -130,7 +136,7 @@ class Planner:
         and each search may use all the time left, so that a run with a generous time limit
         stays deterministic.
         """
-        t0 = time.perf_counter()
+        t0 = self.clock()
         deadline = t0 + time_limit_s
         research_end = t0 + 0.75 * time_limit_s
         goals = self.engine.goals
@@ -142,7 +148,7 @@ class Planner:
                 random_distance=self.params.random_distance, greedy_candidates=k)
         attempt = 0
         while k > 1 and (max_iterations is None or attempt < 4):
-            left = research_end - time.perf_counter()
+            left = research_end - self.clock()
             if left < 0.01:
                 break
             cut = int(round((1.0 - 0.5 ** attempt) * len(best))) if attempt else 0
@@ -159,8 +165,8 @@ class Planner:
             if alt.solved and len(alt.steps) < len(best) - cut:
                 best = prefix + list(alt.steps)
             attempt += 1
-        best, _ = prune(self.engine, goals, x0, best, time_limit_s=deadline - time.perf_counter(),
-                        max_tries=max_iterations, keep_states=keep_states)
+        best, _ = prune(self.engine, goals, x0, best, time_limit_s=deadline - self.clock(),
+                        max_tries=max_iterations, keep_states=keep_states, clock=self.clock)
         return best
 
     def plan(self, state: np.ndarray | None = None, *, seed: int = 0, time_limit_s: float | None = None,
@@ -185,22 +191,22 @@ class Planner:
         rng = rng if rng is not None else np.random.default_rng([seed, 1])
         limit = self.params.time_limit_s if time_limit_s is None else time_limit_s
         rollouts0 = self.engine.rollouts
-        t0 = time.perf_counter()
+        t0 = self.clock()
         self.policy.reject = rejecter(self.task, forbidden) if forbidden else None
         try:
             out = self._search(self.policy, x0, rng, time_limit_s=limit, max_iterations=max_iterations,
                                progress=progress, keep_states=keep_states, warm_start=warm_start)
         finally:
             self.policy.reject = None
-        elapsed = time.perf_counter() - t0
+        elapsed = self.clock() - t0
         goals = self.engine.goals
         steps, final, cost, before, shorten_s = out.steps, out.final_state, out.cost, None, 0.0
         budget = self.params.shorten_time_s if limit is None else min(self.params.shorten_time_s, limit - elapsed)
         if out.solved and budget > 0 and steps and not forbidden:
-            t1 = time.perf_counter()
+            t1 = self.clock()
             shorter = self._shorten(x0, steps, seed=seed, time_limit_s=budget, max_iterations=max_iterations,
                                     keep_states=keep_states)
-            shorten_s = time.perf_counter() - t1
+            shorten_s = self.clock() - t1
             before = len(out.steps)
             if shorter and shorter[-1].state is not None:  # (None: a plan prune could not re-simulate)
                 steps, final, cost = shorter, shorter[-1].state, shorter[-1].cost

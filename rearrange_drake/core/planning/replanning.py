@@ -42,11 +42,12 @@ from .policy import PlanStep
 from .shorten import resimulate
 
 DECISIONS = ("follow", "repair", "replan", "solved", "failed")
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 
 
 @dataclass(frozen=True)
 class ReplanSettings:
-    """How the closed loop plans (problem units; times in wall seconds of planning).
+    """How the closed loop plans (problem units; times in seconds of planning, of ``clock``).
 
     - ``algorithm``: ``ils`` or ``egreedy`` (the problem's parameters for either).
     - ``deviation`` / ``deviation_rad``: the largest position / yaw error of any block against
@@ -71,6 +72,9 @@ class ReplanSettings:
       bounds it, and bounds the first plan's), so that replans stay quick.
     - ``prepush_clearance``: the planner's pre-push clearance (length units) instead of the
       problem's ``planner.prepush_clearance`` (None: the problem's).
+    - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
+      process (the same search whatever else runs on the machine; the pause of the loop then
+      grows with the load).
     """
 
     algorithm: str = "ils"
@@ -87,12 +91,15 @@ class ReplanSettings:
     goal_margin: float = 0.0
     shorten_time_s: float = 1.0
     prepush_clearance: float | None = None
+    clock: str = "wall"
 
     def __post_init__(self):
         for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin", "goal_margin", "shorten_time_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0 and not math.isnan(v)):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
+        if self.clock not in CLOCKS:
+            raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if self.max_stalled_replans < 1:
             raise ValueError(f"max_stalled_replans must be >= 1, got {self.max_stalled_replans}")
 
@@ -154,7 +161,7 @@ class Replanner:
         if s.prepush_clearance is not None:
             params = replace(params, prepush_clearance=float(s.prepush_clearance))
         self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine, params=params,
-                               pusher_bounds=s.pusher_bounds, block_margin=s.block_margin)
+                               pusher_bounds=s.pusher_bounds, block_margin=s.block_margin, clock=CLOCKS[s.clock])
         self.goals: Goals = self.planner.engine.goals
         first = self.planner.params
         self._params = {False: first, True: replace(first, shorten_time_s=min(first.shorten_time_s,
@@ -299,4 +306,4 @@ def _best_prefix(steps) -> list[PlanStep]:
     return list(steps[:k + 1])
 
 
-__all__ = ["DECISIONS", "Decision", "LoopMemory", "ReplanSettings", "Replanner", "tightened"]
+__all__ = ["CLOCKS", "DECISIONS", "Decision", "LoopMemory", "ReplanSettings", "Replanner", "tightened"]

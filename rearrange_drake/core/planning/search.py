@@ -44,8 +44,9 @@ class SearchOutcome:
 
 class _Clock:
     def __init__(self, time_limit_s: float | None, max_iterations: int | None, progress: ProgressFn | None,
-                 progress_interval_s: float = 0.2):
-        self.t0 = time.perf_counter()
+                 progress_interval_s: float = 0.2, now: Callable[[], float] = time.perf_counter):
+        self.now = now
+        self.t0 = now()
         self.deadline = None if time_limit_s is None else self.t0 + time_limit_s
         self.max_iterations = max_iterations
         self.iterations = 0
@@ -54,12 +55,12 @@ class _Clock:
         self._last_report = -1e9
 
     def elapsed(self) -> float:
-        return time.perf_counter() - self.t0
+        return self.now() - self.t0
 
     def out_of_budget(self) -> bool:
         if self.max_iterations is not None and self.iterations >= self.max_iterations:
             return True
-        return self.deadline is not None and time.perf_counter() >= self.deadline
+        return self.deadline is not None and self.now() >= self.deadline
 
     def report(self, cost: float, at_goal: int, pushes: int, force: bool = False):
         if self.progress is None:
@@ -133,10 +134,13 @@ class _Plan:
 def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                    greedy_probability: float, time_limit_s: float | None, max_iterations: int | None = None,
                    progress: ProgressFn | None = None, keep_states: bool = True,
-                   warm_start: list[PlanStep] | None = None) -> SearchOutcome:
+                   warm_start: list[PlanStep] | None = None,
+                   clock: Callable[[], float] = time.perf_counter) -> SearchOutcome:
     """Plain epsilon-greedy policy rollout: apply one policy step after another (after the
-    pushes of ``warm_start``, which must start from ``state``, if given)."""
-    clock = _Clock(time_limit_s, max_iterations, progress)
+    pushes of ``warm_start``, which must start from ``state``, if given). ``clock``: the
+    seconds ``time_limit_s`` is counted in (wall by default; ``time.process_time`` counts
+    this process's CPU)."""
+    clock = _Clock(time_limit_s, max_iterations, progress, now=clock)
     plan = _Plan(policy.goals, state, keep_states=keep_states)
     if warm_start:
         plan.extend(list(warm_start), clock)
@@ -182,7 +186,8 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                           rho0: float, local_search_steps: int, time_limit_s: float | None,
                           max_iterations: int | None = None,
                           progress: ProgressFn | None = None, keep_states: bool = True,
-                          warm_start: list[PlanStep] | None = None, kick_after_steps: int = 0) -> SearchOutcome:
+                          warm_start: list[PlanStep] | None = None, kick_after_steps: int = 0,
+                          clock: Callable[[], float] = time.perf_counter) -> SearchOutcome:
     """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
     (or reach TERMINAL); repeat from the end of the kept sequence. ``warm_start``: pushes
     from ``state`` (e.g. the rest of an earlier plan, re-simulated) kept as the first sequence.
@@ -192,7 +197,7 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
     whatever it costs, and the search goes on from its end; a branch that stalls as long
     without beating the best plan is cut back to the best and kicked again. The plan returned
     is the best found (TERMINAL, else the lowest cost)."""
-    clock = _Clock(time_limit_s, max_iterations, progress)
+    clock = _Clock(time_limit_s, max_iterations, progress, now=clock)
     plan = _Plan(policy.goals, state, keep_states=keep_states)
     if warm_start:
         plan.extend(list(warm_start), clock)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from typing import Callable
 
 import numpy as np
 
@@ -39,22 +40,24 @@ def resimulate(engine: PushEngine, goals: Goals, x: np.ndarray, steps, *,
 
 
 def prune(engine: PushEngine, goals: Goals, x0: np.ndarray, steps, *, time_limit_s: float,
-          max_tries: int | None = None, keep_states: bool = True) -> tuple[list[PlanStep], int]:
+          max_tries: int | None = None, keep_states: bool = True,
+          clock: Callable[[], float] = time.perf_counter) -> tuple[list[PlanStep], int]:
     """Drop, last push first, each push of a TERMINAL plan whose removal (the rest of the
     plan re-simulated without it) still reaches TERMINAL, until every push has been tried,
-    ``time_limit_s`` (wall seconds) is spent or ``max_tries`` removals were tried. A plan
-    that is not TERMINAL is returned as it is. Returns (the plan, the number of removals tried).
+    ``time_limit_s`` (seconds of ``clock``, wall by default) is spent or ``max_tries``
+    removals were tried. A plan that is not TERMINAL is returned as it is. Returns (the plan,
+    the number of removals tried).
 
     Each try re-simulates the pushes after the one dropped, so a full pass costs about
     N^2 / 2 rollouts for N pushes; going backwards tries the cheap ones first.
     """
-    deadline = time.perf_counter() + max(0.0, time_limit_s)
+    deadline = clock() + max(0.0, time_limit_s)
     plan = resimulate(engine, goals, x0, steps)
     if not plan or not goals.is_terminal(plan[-1].state) or len(plan) > len(steps):
         return list(steps), 0
     tries = 0
     i = len(plan) - 1
-    while i >= 0 and time.perf_counter() < deadline and (max_tries is None or tries < max_tries):
+    while i >= 0 and clock() < deadline and (max_tries is None or tries < max_tries):
         xi = x0 if i == 0 else plan[i - 1].state
         rest = resimulate(engine, goals, xi, plan[i + 1:])
         tries += 1

@@ -10,15 +10,16 @@ from __future__ import annotations
 import math
 
 from ...core.planning.replanning import LoopMemory, Replanner, ReplanSettings
-from ..closed_loop_config import ClosedLoopConfig, resolved_observe_s
+from ..closed_loop_config import ClosedLoopConfig, resolved_observe_s, resolved_planning_clock
 from .push_loop import PushLoop, RunSoFar
 
 
 def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem,
-                    table_xy_bounds_m) -> ReplanSettings:
+                    table_xy_bounds_m, hardware: bool = False) -> ReplanSettings:
     """The closed-loop settings (SI) in the problem's units: deviations and margins divided by
     metres per unit; the pusher region is the workspace grown by ``pusher_margin_m`` on every
-    side, within the table (less the fence's reach is left to the arm's own checks)."""
+    side, within the table (less the fence's reach is left to the arm's own checks); the
+    planning clock resolved for simulation or ``hardware``."""
     mpu = float(meters_per_unit)
     x0, x1, y0, y1 = problem.workspace.bounds
     m = config.pusher_margin_m / mpu
@@ -32,7 +33,8 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           block_margin=config.block_margin_m / mpu, pusher_bounds=pusher,
                           goal_margin=config.goal_margin_m / mpu, shorten_time_s=config.replan_shorten_time_s,
                           prepush_clearance=(None if config.prepush_clearance_m is None
-                                             else config.prepush_clearance_m / mpu))
+                                             else config.prepush_clearance_m / mpu),
+                          clock=resolved_planning_clock(config, hardware=hardware))
 
 
 class RearrangementPlanner(PushLoop):
@@ -70,7 +72,7 @@ class RearrangementPlanner(PushLoop):
                          observe_s=resolved_observe_s(config, hardware=hardware), so_far=so_far)
         self.config = config
         self.settings = replan_settings(config, meters_per_unit=meters_per_unit, problem=task.problem,
-                                        table_xy_bounds_m=table_xy_bounds_m)
+                                        table_xy_bounds_m=table_xy_bounds_m, hardware=hardware)
         self.replanner = Replanner(task, self.settings, seed=seed)
         self.done_goals = self.replanner.goals  # solved only within the tightened tolerances
 
