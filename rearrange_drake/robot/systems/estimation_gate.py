@@ -2,10 +2,10 @@
 
 The planner system acts only at push boundaries, on estimates newer than the end of the push
 (``ClosedLoopConfig.settle_s``), so the estimates made while the arm pushes are never used.
-A simulated camera renders only when its image is read, and with the AprilTag estimator the
-renders of those frames (a 640 x 480 VTK render and a detection every 0.1 s,
-``benchmarks/perception.md``) cost about as much as the 32-block plant itself
-(``benchmarks/sim_speed.md``). The gate turns the estimator's ``enabled`` input off while the
+A simulated camera renders only when its image is read, and with the AprilTag estimator those
+frames (a 640 x 480 VTK render and a detection every 0.1 s, ``benchmarks/perception.md``) were
+over a third of the CPU of ``rearrange run smoke`` (41.7 against 26.8 CPU s for the same pushes,
+``benchmarks/closed_loop.md``). The gate turns the estimator's ``enabled`` input off while the
 controller reports a push ``busy`` and on otherwise.
 """
 
