@@ -73,6 +73,9 @@ class ClosedLoopConfig:
       ``wall`` (a bounded pause for a real robot). None: ``cpu`` in simulation, ``wall`` on
       hardware. With wall budgets the closed loop's plans got worse as the machine got busier
       (``benchmarks/closed_loop.md``).
+    - ``greedy_head_steps``: each plan's first this many policy steps from the observed state
+      are greedy, so that the push sent next is random only when no sampled greedy push lowers
+      the cost (0: the paper's annealing, whose first push is random with probability 0.36).
 
     Execution:
 
@@ -120,6 +123,7 @@ class ClosedLoopConfig:
     replan_shorten_time_s: float = 1.0
     prepush_clearance_m: Optional[float] = None
     planning_clock: Optional[str] = None
+    greedy_head_steps: int = 0
     settle_s: float = 0.2
     observe_s: Optional[float] = None
     confirm_s: float = 1.0
@@ -166,6 +170,8 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("period_s", positive=True)
     if config.planning_clock not in (None, "cpu", "wall"):
         out.append(("planning_clock", f"must be cpu or wall (or unset), got {config.planning_clock!r}"))
+    if not (isinstance(config.greedy_head_steps, int) and config.greedy_head_steps >= 0):
+        out.append(("greedy_head_steps", f"must be an integer >= 0, got {config.greedy_head_steps!r}"))
     for name in ("max_stalled_replans", "max_pushes"):
         v = getattr(config, name)
         if not (isinstance(v, int) and v >= 1):

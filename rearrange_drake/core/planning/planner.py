@@ -112,16 +112,18 @@ class Planner:
         return self.compile_time_s
 
     def _search(self, policy: EpsilonGreedyPolicy, x0: np.ndarray, rng: np.random.Generator, *,
-                time_limit_s, max_iterations, progress, keep_states, warm_start):
+                time_limit_s, max_iterations, progress, keep_states, warm_start, greedy_head_steps=0):
         if self.algorithm == "ils":
             return iterated_local_search(policy, x0, rng, rho0=self.params.rho0,
                                          local_search_steps=self.params.local_search_steps, time_limit_s=time_limit_s,
                                          max_iterations=max_iterations, progress=progress,
                                          keep_states=keep_states, warm_start=warm_start,
-                                         kick_after_steps=self.params.kick_after_steps, clock=self.clock)
+                                         kick_after_steps=self.params.kick_after_steps,
+                                         greedy_head_steps=greedy_head_steps, clock=self.clock)
         return epsilon_greedy(policy, x0, rng, greedy_probability=self.params.greedy_probability,
                               time_limit_s=time_limit_s, max_iterations=max_iterations, progress=progress,
-                              keep_states=keep_states, warm_start=warm_start, clock=self.clock)
+                              keep_states=keep_states, warm_start=warm_start,
+                              greedy_head_steps=greedy_head_steps, clock=self.clock)
 
     def _shorten(self, x0: np.ndarray, steps: list[PlanStep], *, seed: int, time_limit_s: float,
                  max_iterations: int | None, keep_states: bool) -> list[PlanStep]:
@@ -172,7 +174,7 @@ class Planner:
     def plan(self, state: np.ndarray | None = None, *, seed: int = 0, time_limit_s: float | None = None,
              max_iterations: int | None = None, progress: ProgressFn | None = None,
              rng: np.random.Generator | None = None, keep_states: bool = True,
-             warm_start: list[PlanStep] | None = None, forbidden=()) -> PlanResult:
+             warm_start: list[PlanStep] | None = None, forbidden=(), greedy_head_steps: int = 0) -> PlanResult:
         """Plan from ``state`` (default: the task's initial state).
 
         Stops at TERMINAL, after ``time_limit_s`` (default: the problem's limit) of
@@ -182,8 +184,12 @@ class Planner:
         which keeps long plans small in memory. ``warm_start``: pushes from ``state`` to keep
         as the start of the plan (the search goes on from their end). ``forbidden``:
         :class:`~rearrange_drake.core.planning.forbidden.Forbidden` pushes the plan must not
-        execute from (near) the states they were aborted from.
+        execute from (near) the states they were aborted from. ``greedy_head_steps`` k: the
+        search's first k policy steps from ``state`` are greedy (see
+        :func:`~rearrange_drake.core.planning.search.iterated_local_search`; 0: the paper's).
         """
+        if int(greedy_head_steps) < 0:
+            raise ValueError(f"greedy_head_steps must be >= 0, got {greedy_head_steps!r}")
         compile_s = self.warmup()
         x0 = np.array(self.task.initial_state if state is None else state, dtype=np.float64)
         if x0.shape != self.task.initial_state.shape:
@@ -195,7 +201,8 @@ class Planner:
         self.policy.reject = rejecter(self.task, forbidden) if forbidden else None
         try:
             out = self._search(self.policy, x0, rng, time_limit_s=limit, max_iterations=max_iterations,
-                               progress=progress, keep_states=keep_states, warm_start=warm_start)
+                               progress=progress, keep_states=keep_states, warm_start=warm_start,
+                               greedy_head_steps=int(greedy_head_steps))
         finally:
             self.policy.reject = None
         elapsed = self.clock() - t0

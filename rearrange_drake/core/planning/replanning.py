@@ -75,6 +75,9 @@ class ReplanSettings:
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
+    - ``greedy_head_steps``: every plan's search takes its first this many policy steps from
+      the observed state greedy (``Planner.plan``), so that the push sent next is random only
+      when no sampled greedy push lowers the cost (0: the paper's annealing from the first step).
     """
 
     algorithm: str = "ils"
@@ -92,6 +95,7 @@ class ReplanSettings:
     shorten_time_s: float = 1.0
     prepush_clearance: float | None = None
     clock: str = "wall"
+    greedy_head_steps: int = 0
 
     def __post_init__(self):
         for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin", "goal_margin", "shorten_time_s"):
@@ -100,6 +104,8 @@ class ReplanSettings:
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
+        if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):
+            raise ValueError(f"greedy_head_steps must be an integer >= 0, got {self.greedy_head_steps!r}")
         if self.max_stalled_replans < 1:
             raise ValueError(f"max_stalled_replans must be >= 1, got {self.max_stalled_replans}")
 
@@ -224,7 +230,7 @@ class Replanner:
             result = self.planner.plan(
                 x, rng=np.random.default_rng([self.seed, replans]), time_limit_s=budget,
                 max_iterations=s.max_iterations, warm_start=list(warm) if warm and warm[-1].cost < cost_x - 1e-12 else None,
-                forbidden=forbidden)
+                forbidden=forbidden, greedy_head_steps=s.greedy_head_steps)
             steps = tuple(result.steps)
             if not steps or steps[-1].cost >= cost_x - 1e-12:
                 stalled += 1

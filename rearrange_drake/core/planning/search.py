@@ -134,19 +134,22 @@ class _Plan:
 def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                    greedy_probability: float, time_limit_s: float | None, max_iterations: int | None = None,
                    progress: ProgressFn | None = None, keep_states: bool = True,
-                   warm_start: list[PlanStep] | None = None,
+                   warm_start: list[PlanStep] | None = None, greedy_head_steps: int = 0,
                    clock: Callable[[], float] = time.perf_counter) -> SearchOutcome:
     """Plain epsilon-greedy policy rollout: apply one policy step after another (after the
     pushes of ``warm_start``, which must start from ``state``, if given). ``clock``: the
     seconds ``time_limit_s`` is counted in (wall by default; ``time.process_time`` counts
-    this process's CPU)."""
+    this process's CPU). ``greedy_head_steps`` k > 0 (not in the paper): while the plan is
+    still empty, its first k policy steps are greedy, so that a plan starts with a random push
+    only when no sampled greedy push lowers the cost (a closed loop executes plans' heads)."""
     clock = _Clock(time_limit_s, max_iterations, progress, now=clock)
     plan = _Plan(policy.goals, state, keep_states=keep_states)
     if warm_start:
         plan.extend(list(warm_start), clock)
     while not plan.solved and not clock.out_of_budget():
         clock.iterations += 1
-        step = policy.step(plan.x, plan.cost, greedy_probability, rng)
+        p = 1.0 if not plan.steps and clock.iterations <= greedy_head_steps else greedy_probability
+        step = policy.step(plan.x, plan.cost, p, rng)
         if step is not None:
             plan.extend([step], clock)
         clock.report(plan.cost, plan.at_goal, len(plan.steps))
@@ -154,9 +157,11 @@ def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.rando
 
 
 def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rng: np.random.Generator, *,
-                 steps: int, rho0: float, clock: _Clock) -> tuple[list[PlanStep], np.ndarray, float, bool]:
+                 steps: int, rho0: float, clock: _Clock,
+                 greedy_head_steps: int = 0) -> tuple[list[PlanStep], np.ndarray, float, bool]:
     """Algorithm 2: an annealing epsilon-greedy rollout of at most ``steps`` policy steps.
-    Returns (pushes, final state, final cost, terminal)."""
+    ``greedy_head_steps`` k: the first k steps are greedy and the annealing starts after
+    them (0: the paper's). Returns (pushes, final state, final cost, terminal)."""
     goals = policy.goals
     x, c = state, cost
     out: list[PlanStep] = []
@@ -164,7 +169,7 @@ def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rn
         if clock.out_of_budget():
             break
         clock.iterations += 1
-        eps = random_action_probability(i, rho0)
+        eps = 0.0 if i <= greedy_head_steps else random_action_probability(i - greedy_head_steps, rho0)
         step = policy.step(x, c, 1.0 - eps, rng)
         if step is not None:
             out.append(step)
@@ -187,6 +192,7 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                           max_iterations: int | None = None,
                           progress: ProgressFn | None = None, keep_states: bool = True,
                           warm_start: list[PlanStep] | None = None, kick_after_steps: int = 0,
+                          greedy_head_steps: int = 0,
                           clock: Callable[[], float] = time.perf_counter) -> SearchOutcome:
     """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
     (or reach TERMINAL); repeat from the end of the kept sequence. ``warm_start``: pushes
@@ -196,7 +202,13 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
     (:data:`KICK_GAIN`), a *kick* (a local search :data:`KICK_RHO_FACTOR` times more random) is appended
     whatever it costs, and the search goes on from its end; a branch that stalls as long
     without beating the best plan is cut back to the best and kicked again. The plan returned
-    is the best found (TERMINAL, else the lowest cost)."""
+    is the best found (TERMINAL, else the lowest cost).
+
+    ``greedy_head_steps`` k > 0 (not in the paper): a local search from the plan's start (the
+    plan still empty) takes its first k policy steps greedy and anneals after them, so that
+    the plan's first push is random only when no sampled greedy push lowered the cost. A
+    closed loop executes the heads of its plans, and a random head diverges most from the
+    prediction (with the paper's annealing the first push is random with probability 0.36)."""
     clock = _Clock(time_limit_s, max_iterations, progress, now=clock)
     plan = _Plan(policy.goals, state, keep_states=keep_states)
     if warm_start:
@@ -205,7 +217,7 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
     last_gain, gain_ref = clock.iterations, plan.snapshot()
     while not plan.solved and not clock.out_of_budget():
         seg, _, cs, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps, rho0=rho0,
-                                            clock=clock)
+                                            clock=clock, greedy_head_steps=0 if plan.steps else greedy_head_steps)
         if seg and (terminal or cs < plan.cost):
             plan.extend(seg, clock)
             if plan.at_goal > gain_ref.at_goal or plan.cost < (1.0 - KICK_GAIN) * gain_ref.cost:
