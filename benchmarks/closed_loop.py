@@ -84,9 +84,8 @@ VARIANTS = {
     "shorten-3": {"replan_shorten_time_s": 3.0},
     # the planning budgets in wall seconds (the default in simulation counts the process's CPU)
     "wall-clock": {"planning_clock": "wall"},
-    # each plan's first 3 policy steps from the observed state are greedy
+    # the push sent after a replan is random only when 3 greedy samples find no gain
     "greedy-head-3": {"greedy_head_steps": 3},
-    "greedy-head-1": {"greedy_head_steps": 1},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00

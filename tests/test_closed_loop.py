@@ -656,3 +656,35 @@ def test_a_short_closed_loop_in_drake_solves_the_tiny_scenario(estimator):
     # the true heights and tilts: both blocks lie flat on the table (half of a 25.4 mm cube up)
     assert all(abs(b["height_m"] - 0.0127) < 0.002 and b["tilt_deg"] < 2.0 for b in log["blocks"])
     assert log["blocks_not_flat"] == []
+
+
+def test_a_greedy_head_starts_plans_with_a_greedy_push():
+    from rearrange_drake.core.planning import Planner
+    from rearrange_drake.robot.closed_loop_config import closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    task = load_problem("sorting-24").make_task(0)
+    planner = Planner(task)
+
+    def heads(algorithm, k):
+        planner.algorithm = algorithm
+        out = []
+        for seed in range(10):
+            r = planner.plan(rng=np.random.default_rng([seed, 1]), time_limit_s=None, max_iterations=150,
+                             greedy_head_steps=k)
+            out.append(r.steps[0].push.greedy)
+        return out
+
+    # the paper's annealing draws a random first push now and then (about 0.36 per plan)
+    assert not all(heads("ils", 0))
+    assert all(heads("ils", 3)) and all(heads("egreedy", 3))
+    with pytest.raises(ValueError, match="greedy_head_steps"):
+        planner.plan(greedy_head_steps=-1)
+    with pytest.raises(ValueError, match="greedy_head_steps"):
+        ReplanSettings(greedy_head_steps=-2)
+    cfg = ClosedLoopConfig(greedy_head_steps=2)
+    settings = replan_settings(cfg, meters_per_unit=0.00635, problem=task.problem,
+                               table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert settings.greedy_head_steps == 2
+    assert closed_loop_errors(ClosedLoopConfig(greedy_head_steps=-1)) == [
+        ("greedy_head_steps", "must be an integer >= 0, got -1")]

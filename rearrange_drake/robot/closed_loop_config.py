@@ -73,9 +73,11 @@ class ClosedLoopConfig:
       ``wall`` (a bounded pause for a real robot). None: ``cpu`` in simulation, ``wall`` on
       hardware. With wall budgets the closed loop's plans got worse as the machine got busier
       (``benchmarks/closed_loop.md``).
-    - ``greedy_head_steps``: each plan's first this many policy steps from the observed state
-      are greedy, so that the push sent next is random only when no sampled greedy push lowers
-      the cost (0: the paper's annealing, whose first push is random with probability 0.36).
+    - ``greedy_head_steps``: > 0: the push sent after a replan is random only when no greedy
+      push sampled from the observed state lowers the cost: each plan's first this many policy
+      steps are greedy, and a warm start drops the leading random pushes of the rest of the plan.
+      0: the paper's annealing (a fresh plan's first push is random with probability 0.36) and
+      warm starts as they come.
 
     Execution:
 

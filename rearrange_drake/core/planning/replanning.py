@@ -75,9 +75,11 @@ class ReplanSettings:
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
-    - ``greedy_head_steps``: every plan's search takes its first this many policy steps from
-      the observed state greedy (``Planner.plan``), so that the push sent next is random only
-      when no sampled greedy push lowers the cost (0: the paper's annealing from the first step).
+    - ``greedy_head_steps``: > 0: the push sent after a replan is random only when no greedy
+      push sampled from the observed state lowers the cost. Each plan's search takes its first
+      this many policy steps from the observed state greedy (``Planner.plan``), and a warm start
+      drops the leading random pushes of the rest of the plan (the rest re-simulated without
+      them). 0: the paper's annealing from the first step, and warm starts as they come.
     """
 
     algorithm: str = "ils"
@@ -220,6 +222,8 @@ class Replanner:
             if repaired and len(allowed) == len(repaired) and self.goals.is_terminal(repaired[-1].state):
                 plan, kind = tuple(repaired), "repair"
                 repairs += 1
+            if kind is None and s.greedy_head_steps:
+                allowed = self._allowed_prefix(x, self._greedy_headed(x, repaired), forbidden)
             warm = tuple(_best_prefix(allowed)) if kind is None else ()
         else:
             warm = ()
@@ -270,6 +274,17 @@ class Replanner:
     def resimulate(self, x: np.ndarray, steps) -> list[PlanStep]:
         """The pushes of ``steps`` rolled out again from ``x`` (:func:`.shorten.resimulate`)."""
         return resimulate(self.planner.engine, self.goals, x, steps)
+
+    def _greedy_headed(self, x: np.ndarray, steps) -> list[PlanStep]:
+        """``steps`` (rolled out from ``x``) without their leading random pushes, the rest
+        re-simulated from ``x`` (until the first push is greedy, or nothing is left)."""
+        steps = list(steps)
+        while steps and not steps[0].push.greedy:
+            k = next((i for i, st in enumerate(steps) if st.push.greedy), None)
+            if k is None:
+                return []
+            steps = self.resimulate(x, steps[k:])
+        return steps
 
     def _is_forbidden(self, x: np.ndarray, push: Push, forbidden) -> bool:
         return any(f.matches(self.task, x, push) for f in forbidden)
