@@ -210,3 +210,42 @@ def _free_block_problem_with(**planner):
                        "tolerance": 0.5}],
             "planner": {"time_limit_s": 5, **planner}}
     return parse_problem(data)
+
+
+def test_keep_out_of_shapes_rejects_greedy_pushes_into_another_letters_box():
+    from rearrange_drake.core.planning.shapes import enters_shape, goal_shapes, inside_boxes
+
+    problem = load_problem("problems/suite/word-robot.yaml")
+    task = problem.make_task(0)
+    shapes = goal_shapes(task)
+    assert len(shapes) == 5
+    x = np.array(task.initial_state)
+    # put the first block that is no member of the first letter's box on that box's centre
+    x0, x1, y0, y1 = shapes[0].box
+    i = int(np.flatnonzero(~shapes[0].members)[0])
+    before = x.copy()
+    before[i, :2] = (x1 + 200.0, y1 + 200.0)  # far outside every box
+    assert not inside_boxes(before, shapes)[:, i].any()
+    after = before.copy()
+    after[i, :2] = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+    assert enters_shape(before, after, shapes) and not enters_shape(after, after, shapes)
+    members = np.flatnonzero(shapes[0].members)
+    started = np.zeros(len(x), dtype=bool)
+    assert not enters_shape(before, after, shapes, started)  # nothing of that letter at goal yet
+    started[members[0]] = True
+    assert enters_shape(before, after, shapes, started)
+    # the planner's greedy steps never carry a block into the box of a letter being built
+    from dataclasses import replace as dc_replace
+    from rearrange_drake.core.planning import Planner
+
+    p = Planner(task, params=dc_replace(problem.planner, keep_out_of_shapes=True, shorten_time_s=0.0))
+    r = p.plan(seed=0, time_limit_s=None, max_iterations=1500)
+    goals = p.engine.goals
+    prev = np.array(task.initial_state)
+    greedy = 0
+    for st in r.steps:
+        if st.push.greedy:
+            greedy += 1
+            assert not enters_shape(prev, st.state, shapes, goals.status(prev)[0])
+        prev = st.state
+    assert greedy > 50
