@@ -86,6 +86,9 @@ VARIANTS = {
     "wall-clock": {"planning_clock": "wall"},
     # the push sent after a replan is random only when 3 greedy samples find no gain
     "greedy-head-3": {"greedy_head_steps": 3},
+    # the paper's annealing from a plan's first step, and warm starts as they come (the default
+    # before greedy_head_steps)
+    "greedy-head-0": {"greedy_head_steps": 0},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00

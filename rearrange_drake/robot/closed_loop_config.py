@@ -77,7 +77,8 @@ class ClosedLoopConfig:
       push sampled from the observed state lowers the cost: each plan's first this many policy
       steps are greedy, and a warm start drops the leading random pushes of the rest of the plan.
       0: the paper's annealing (a fresh plan's first push is random with probability 0.36) and
-      warm starts as they come.
+      warm starts as they come. In the planar proxy (Sorting-24, 10 seeds side by side) 3 cut
+      the random pushes executed from 99 of 975 to 21 of 878 (``benchmarks/closed_loop.md``).
 
     Execution:
 
@@ -125,7 +126,7 @@ class ClosedLoopConfig:
     replan_shorten_time_s: float = 1.0
     prepush_clearance_m: Optional[float] = None
     planning_clock: Optional[str] = None
-    greedy_head_steps: int = 0
+    greedy_head_steps: int = 3
     settle_s: float = 0.2
     observe_s: Optional[float] = None
     confirm_s: float = 1.0
