@@ -130,11 +130,6 @@ class PlannerParams:
     # the shape's own blocks alone, so the shape does not close around it (false: the paper's
     # policy; no effect on problems without such goals)
     clear_shapes: bool = True
-    # with clear_shapes: a greedy push that carries a block into the box of a shape goal it is
-    # not a member of, once one of the shape's blocks is at goal, is not executed, so that a
-    # letter being built does not close around a block of another (false: such pushes count
-    # like any other)
-    keep_out_of_shapes: bool = False
     # where pushed blocks must stay: "inner" (only the pusher may enter the
     # out-of-bounds band: the paper's purpose for it) or "workspace" (blocks may enter
     # the band too); see surrogate.base.block_bounds
@@ -150,7 +145,7 @@ _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
 INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_candidates", "kick_after_steps")
 """The :class:`PlannerParams` fields that are integers (the other numbers are floats)."""
 PUSH_OBSTACLES = ("none", "free", "all")
-BOOL_PLANNER_FIELDS = ("clear_shapes", "keep_out_of_shapes")
+BOOL_PLANNER_FIELDS = ("clear_shapes",)
 """The :class:`PlannerParams` fields that are true or false."""
 MAX_GREEDY_CANDIDATES = 256
 

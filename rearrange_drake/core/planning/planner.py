@@ -99,10 +99,9 @@ class Planner:
         if pusher_bounds is not None or block_margin:
             set_regions(self.engine, self.sampler, pusher_bounds=pusher_bounds, block_margin=block_margin)
         check_substeps(task, self.params, self.engine)
-        self.keep_out = goal_shapes(task) if self.params.clear_shapes and self.params.keep_out_of_shapes else None
         self.policy = EpsilonGreedyPolicy(self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
                                           random_distance=self.params.random_distance,
-                                          greedy_candidates=self.params.greedy_candidates, keep_out=self.keep_out)
+                                          greedy_candidates=self.params.greedy_candidates)
         self.compile_time_s: float | None = None
         self._shorten_policy: EpsilonGreedyPolicy | None = None
 
@@ -148,7 +147,7 @@ class Planner:
         if k > 1 and self._shorten_policy is None:
             self._shorten_policy = EpsilonGreedyPolicy(
                 self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
-                random_distance=self.params.random_distance, greedy_candidates=k, keep_out=self.keep_out)
+                random_distance=self.params.random_distance, greedy_candidates=k)
         attempt = 0
         while k > 1 and (max_iterations is None or attempt < 4):
             left = research_end - self.clock()

@@ -6,9 +6,6 @@ its full d_r), object-centric (:class:`PushSampler`), and roll it out on the eng
 A greedy push that does not lower the cost is a zero-length push: nothing is executed.
 With ``greedy_candidates`` K > 1 a greedy step samples K pushes, rolls them out as one
 batch and executes the one that lowers the cost most (K = 1 is the paper's policy).
-With ``keep_out`` shapes, a greedy push that carries a block into the box of a shape it is
-not a member of, once a member of that shape is at goal (a letter being built), counts as not
-lowering the cost (not the paper's).
 A random push that would carry a block out of the workspace is invalid and dropped.
 """
 
@@ -21,7 +18,6 @@ import numpy as np
 
 from ..surrogate.base import PushEngine
 from .actions import Push, PushSampler
-from .shapes import enters_shape
 
 
 @dataclass(frozen=True)
@@ -51,7 +47,7 @@ class EpsilonGreedyPolicy:
     """Samples and rolls out one push at a time."""
 
     def __init__(self, engine: PushEngine, sampler: PushSampler, *, greedy_distance: float,
-                 random_distance: float, greedy_candidates: int = 1, keep_out: list | None = None):
+                 random_distance: float, greedy_candidates: int = 1):
         if int(greedy_candidates) < 1:
             raise ValueError(f"greedy_candidates must be >= 1, got {greedy_candidates!r}")
         self.engine = engine
@@ -63,8 +59,6 @@ class EpsilonGreedyPolicy:
         self.samples = 0  # policy steps taken
         self.failed_samples = 0  # no pre-push pose found
         self.reject = None  # optional (state, Push) -> bool: pushes never to execute (e.g. aborted by a robot)
-        # shapes (shapes.goal_shapes) being built, which no greedy push may carry a non-member block into
-        self.keep_out = list(keep_out or [])
 
     def step(self, state: np.ndarray, cost: float, greedy_probability: float,
              rng: np.random.Generator) -> PlanStep | None:
@@ -86,8 +80,6 @@ class EpsilonGreedyPolicy:
             return None
         if greedy and not r.cost < cost - 1e-12:
             return None
-        if greedy and self.keep_out and enters_shape(state, r.state, self.keep_out, at_goal):
-            return None
         return PlanStep(push, r.distance, r.state, r.cost)
 
     def _best_greedy(self, state, cost, at_goal, target, rng) -> PlanStep | None:
@@ -106,9 +98,6 @@ class EpsilonGreedyPolicy:
                                    np.array([p.direction for p in pushes]),
                                    np.array([p.max_distance for p in pushes]), np.ones(len(pushes), dtype=np.bool_))
         ok = b.valid & (b.distance > 0.0) & (b.cost < cost - 1e-12)
-        if self.keep_out:
-            for j in np.flatnonzero(ok):
-                ok[j] = not enters_shape(state, b.states[j], self.keep_out, at_goal)
         if not ok.any():
             return None
         j = int(np.flatnonzero(ok)[np.argmin(b.cost[ok])])

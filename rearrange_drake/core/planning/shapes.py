@@ -50,29 +50,6 @@ def goal_shapes(task: Task) -> list[Shape]:
     return out
 
 
-def inside_boxes(state: np.ndarray, shapes: list[Shape]) -> np.ndarray:
-    """(shapes, blocks) bool: which blocks that are not a shape's members have their centre
-    inside its box."""
-    x, y = state[:, 0], state[:, 1]
-    out = np.zeros((len(shapes), len(state)), dtype=bool)
-    for k, s in enumerate(shapes):
-        x0, x1, y0, y1 = s.box
-        out[k] = (x > x0) & (x < x1) & (y > y0) & (y < y1) & ~s.members
-    return out
-
-
-def enters_shape(before: np.ndarray, after: np.ndarray, shapes: list[Shape],
-                 at_goal: np.ndarray | None = None) -> bool:
-    """Whether some block is inside a shape's box in ``after`` (as a non-member) and was not
-    in ``before``; with ``at_goal`` (bool per block, in ``before``) only shapes with a member
-    at goal (a letter being built) count."""
-    new = inside_boxes(after, shapes) & ~inside_boxes(before, shapes)
-    if at_goal is not None:
-        started = np.array([bool((s.members & at_goal).any()) for s in shapes])
-        new &= started[:, None]
-    return bool(new.any())
-
-
 def intrusions(state: np.ndarray, shapes: list[Shape]) -> tuple[np.ndarray, np.ndarray]:
     """(held, intruders), bool per block: the members of every shape whose box holds the
     centre of a block that is not its member, and those blocks."""
