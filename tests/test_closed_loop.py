@@ -688,3 +688,18 @@ def test_a_greedy_head_starts_plans_with_a_greedy_push():
     assert settings.greedy_head_steps == 2
     assert closed_loop_errors(ClosedLoopConfig(greedy_head_steps=-1)) == [
         ("greedy_head_steps", "must be an integer >= 0, got -1")]
+
+
+def test_a_greedy_headed_warm_start_drops_the_leading_random_pushes():
+    task = load_problem("sorting-24").make_task(1)
+    r = Replanner(task, ReplanSettings(greedy_head_steps=3))
+    plan = r.planner.plan(seed=1, time_limit_s=None, max_iterations=400).steps
+    k = next(i for i, st in enumerate(plan) if not st.push.greedy)
+    x = task.initial_state if k == 0 else plan[k - 1].state
+    rest = plan[k:]  # starts with a random push
+    out = r._greedy_headed(x, rest)
+    assert out and out[0].push.greedy
+    # what is left is rolled out again from x, push by push
+    again = r.resimulate(x, out)
+    assert len(again) == len(out) and np.allclose(again[-1].state, out[-1].state)
+    assert r._greedy_headed(x, [st for st in rest if not st.push.greedy]) == []

@@ -222,7 +222,7 @@ class Replanner:
             if repaired and len(allowed) == len(repaired) and self.goals.is_terminal(repaired[-1].state):
                 plan, kind = tuple(repaired), "repair"
                 repairs += 1
-            if kind is None and s.greedy_head_steps:
+            if kind is None and s.greedy_head_steps and repaired and not repaired[0].push.greedy:
                 allowed = self._allowed_prefix(x, self._greedy_headed(x, repaired), forbidden)
             warm = tuple(_best_prefix(allowed)) if kind is None else ()
         else:
