@@ -10,6 +10,8 @@ Two runs at a time by default (one per core). Example, from the repository root:
 
     python benchmarks/closed_loop_drake.py run --scenarios sorting-32,word-icra --seeds 0-4
     python benchmarks/closed_loop_drake.py report > benchmarks/closed_loop_drake_table.md
+    python benchmarks/closed_loop_drake.py render benchmarks/results/closed_loop_drake_runs/word-icra-apriltag-0.json \
+        --png benchmarks/results/closed_loop_renders/word-icra-apriltag-0.png
 
 The report compares with the paper's Table IV (real robot, epsilon-greedy, 30-minute cap:
 Sorting-32 5/5, Word-IcRa 3/5).
@@ -140,6 +142,25 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_render(args) -> int:
+    """Draw a run log's task: the initial state next to the blocks' poses at the end of the log
+    (``blocks``: the final estimate, or the simulator's poses with ``--estimator ground_truth``),
+    with the executed pushes (grey greedy, red random)."""
+    import numpy as np
+
+    from rearrange_drake.core.problem_file import load_problem
+    from rearrange_drake.core.render import render_task
+
+    log = json.loads(Path(args.log).read_text())
+    task = load_problem(log["problem_file"]).make_task(int(log["seed"]))
+    final = np.array([b["pose"] for b in log["blocks"]], dtype=float)
+    pushes = [p for p in log["pushes"] if p.get("start") is not None and not p.get("fault")] if args.pushes else None
+    title = (f"{log['target']} ({log['estimator']}, seed {log['seed']}): {log['mode']} after {log['pushes_sent']} pushes, "
+             f"{log['sim_time_s']:.0f} simulated s; poses: {log.get('final_source', 'estimate')}")
+    print(render_task(task, task.initial_state, final, args.png, title=title, pushes=pushes))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -154,6 +175,11 @@ def main(argv=None) -> int:
     p = sub.add_parser("report")
     p.add_argument("--out", default=str(RESULTS))
     p.set_defaults(func=cmd_report)
+    g = sub.add_parser("render", help="draw a run log's initial and last states as a PNG")
+    g.add_argument("log")
+    g.add_argument("--png", required=True)
+    g.add_argument("--pushes", action="store_true", help="draw the executed pushes on the last state")
+    g.set_defaults(func=cmd_render)
     args = ap.parse_args(argv)
     return args.func(args)
 

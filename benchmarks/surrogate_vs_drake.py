@@ -6,6 +6,8 @@ Drake state before each push; then a fit of the surrogate's friction coefficient
         --out benchmarks/results/surrogate_vs_drake.json
     # refit from the recorded pushes without simulating again:
     python benchmarks/surrogate_vs_drake.py --refit benchmarks/results/surrogate_vs_drake.json
+    # the errors by the pusher's lateral offset from the targeted block's centre:
+    python benchmarks/surrogate_vs_drake.py --by-offset benchmarks/results/surrogate_vs_drake.json
 
 Setup: a mm problem (sorting-32's workspace and fence) with ``--blocks`` one-inch blocks in a
 packed grid cluster (1 mm gaps, seeded +-0.15 mm / +-1 deg jitter) at the workspace centre.
@@ -346,6 +348,52 @@ def cross_validate(pooled: dict, default=(0.3, 0.3)) -> list:
     return out
 
 
+OFFSET_BINS_MM = (0.0, 3.0, 6.0, 8.6, 13.0, 17.0, 22.5)
+"""Bins of the pusher's lateral offset from the targeted block's centre (mm). 8.6 mm is the fence's
+half length (9.525 mm) less the sampler's hit margin (0.95 mm): below it, the fence spans the
+block's centre line (``push_offsets: centre``)."""
+
+
+def by_offset(data: dict, params=(0.3, 0.3)) -> list[dict]:
+    """Errors of the surrogate by the pusher's lateral offset from the targeted block's centre:
+    per bin, the targeted block's angle and position errors and those of all moved blocks, over
+    the records of ``data`` and of its ``extra_runs``."""
+    from rearrange_drake.core.problem import SurrogateParams
+    from rearrange_drake.core.surrogate.registry import make_engine
+
+    rows = []
+    for part in [data] + list(data.get("extra_runs") or []):
+        ev = Evaluator(part)
+        sp = SurrogateParams(pusher_friction=params[0], block_friction=params[1])
+        engines = {name: make_engine("quasistatic", task, sp) for name, task in ev.tasks.items()}
+        for r in ev.records:
+            before, after = np.array(r["before"]), np.array(r["after"])
+            res = engines[r["problem"]].push(before, r["start"], r["direction"], r["distance"], greedy=False)
+            pred = res.state if res.valid else before
+            v = np.asarray(r["direction"], dtype=float)
+            k = int(r["block"])
+            offset = abs(float((before[k, :2] - np.asarray(r["start"][:2])) @ np.array([-v[1], v[0]])))
+            moved = ((np.hypot(*(after - before)[:, :2].T) > MOVE_POS_MM) | (_ang(after[:, 2], before[:, 2]) > MOVE_ANG_RAD)
+                     | (np.hypot(*(pred - before)[:, :2].T) > MOVE_POS_MM) | (_ang(pred[:, 2], before[:, 2]) > MOVE_ANG_RAD))
+            ang = _ang(pred[:, 2], after[:, 2])
+            pos = np.hypot(*(pred - after)[:, :2].T)
+            rows.append((offset, ang[k], pos[k], ang[moved], pos[moved]))
+    out = []
+    for lo, hi in zip(OFFSET_BINS_MM[:-1], OFFSET_BINS_MM[1:]):
+        sel = [r for r in rows if lo <= r[0] < hi]
+        if not sel:
+            continue
+        ta = np.degrees([r[1] for r in sel])
+        ma = np.degrees(np.concatenate([r[3] for r in sel]))
+        mp = np.concatenate([r[4] for r in sel])
+        out.append({"offset_mm": [lo, hi], "pushes": len(sel),
+                    "target_angle_error_deg": {"mean": round(float(ta.mean()), 2), "median": round(float(np.median(ta)), 2)},
+                    "target_position_error_mm": round(float(np.mean([r[2] for r in sel])), 2),
+                    "moved_blocks": int(len(mp)), "moved_angle_error_deg": round(float(ma.mean()), 2) if len(ma) else None,
+                    "moved_position_error_mm": round(float(mp.mean()), 2) if len(mp) else None})
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pushes", type=int, default=50)
@@ -363,7 +411,12 @@ def main(argv=None) -> int:
                     help="result files whose records are pooled with this run's for an extra 'combined' fit")
     ap.add_argument("--diagnostic", type=Path, nargs="*", default=[],
                     help="result files (e.g. --blocks 1 runs) whose before/after summaries are copied in")
+    ap.add_argument("--by-offset", type=Path, help="print the errors of an earlier result file's pushes by the "
+                    "pusher's lateral offset from the targeted block's centre (JSON), and exit")
     args = ap.parse_args(argv)
+    if args.by_offset:
+        print(json.dumps(by_offset(json.loads(args.by_offset.read_text())), indent=1))
+        return 0
     if args.refit:
         data = json.loads(args.refit.read_text())
         result = dict(data)

@@ -529,6 +529,21 @@ def test_the_closed_loop_can_plan_with_more_prepush_clearance_than_the_problem()
         ("prepush_clearance_m", "must be >= 0, got -1.0")]
 
 
+def test_the_closed_loop_can_sample_centred_pushes_whatever_the_problem_says():
+    from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    task = fixed_problem(POSES).make_task(0)
+    assert task.problem.planner.push_offsets == "full"
+    assert not Replanner(task, ReplanSettings()).planner.sampler.centred
+    settings = replan_settings(ClosedLoopConfig(push_offsets="centre"), meters_per_unit=0.00635,
+                               problem=task.problem, table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert settings.push_offsets == "centre"
+    assert Replanner(task, settings).planner.sampler.centred
+    assert closed_loop_errors(ClosedLoopConfig(push_offsets="corner")) == [
+        ("push_offsets", "must be one of full, centre (or unset), got 'corner'")]
+
+
 # --------------------------------------------------------------------------- the Drake diagram
 def _port_names(system, kind):
     n = system.num_input_ports() if kind == "input" else system.num_output_ports()

@@ -91,6 +91,31 @@ def test_random_pushes_move_free_blocks_in_the_way(push_obstacles, expect_free):
     assert 0 in picked
 
 
+def test_clearing_steps_push_the_free_block_in_the_way_out_of_the_path():
+    problem = _free_block_problem()
+    task = problem.make_task(0)
+    planner = Planner(task, params=replace(problem.planner, clear_probability=1.0))
+    policy = planner.policy
+    state = task.initial_state
+    cost = float(planner.engine.goals.cost(state))
+    rng = np.random.default_rng(0)
+    steps = [policy.step(state, cost, 1.0, rng) for _ in range(20)]
+    steps = [s for s in steps if s is not None]
+    assert steps, "no clearing push was kept"
+    for s in steps:
+        assert s.push.block == 1 and not s.push.greedy  # the free block on the path, executed in full
+        assert s.push.direction[1] > 0.99  # out of the path: it sits above it, so upwards
+        assert s.cost <= cost + 1e-12  # the goal block is not pushed away
+    # a problem without free blocks never draws for clearing: the same steps as the paper's policy
+    sorting = load_problem("sorting-24").make_task(0)
+    plain = Planner(sorting)
+    clearing = Planner(sorting, params=replace(sorting.problem.planner, clear_probability=0.5))
+    assert clearing.policy.clear_probability == 0.0
+    a = plain.plan(seed=1, time_limit_s=60, max_iterations=200)
+    b = clearing.plan(seed=1, time_limit_s=60, max_iterations=200)
+    assert [p.to_json() for p in a.steps] == [p.to_json() for p in b.steps]
+
+
 def test_push_obstacles_must_be_a_known_choice():
     with pytest.raises(ProblemError, match=r"planner\.push_obstacles: must be one of none, free, all, got 1"):
         _free_block_problem(1)

@@ -171,6 +171,29 @@ def test_sampled_prepush_poses_are_collision_free_and_hit_their_block(packed):
             assert np.hypot(*(r.state[p.block, :2] - s[p.block, :2])) > 1e-3
 
 
+def test_centred_offsets_put_the_pusher_face_across_the_block_centre_line():
+    """push_offsets: centre samples only pushes whose face spans the target's centre line (less the
+    hit margin); the paper's full range also meets blocks on a corner."""
+    task = load_problem("singulate-33").make_task(3)
+    s = task.initial_state
+    half_length = task.problem.pusher.length / 2
+    offsets = {}
+    for mode in ("full", "centre"):
+        sampler = PushSampler(task.problem, offsets=mode)
+        rng = np.random.default_rng(7)
+        out = []
+        while len(out) < 200:
+            p = sampler.sample(s, np.zeros(33, bool), s, rng, greedy=False, greedy_distance=20, random_distance=8)
+            if p is not None:
+                v = np.array(p.direction)
+                out.append(abs((s[p.block, :2] - np.array(p.start[:2])) @ np.array([-v[1], v[0]])))
+        offsets[mode] = np.array(out)
+    assert offsets["centre"].max() <= half_length - sampler.hit_margin + 1e-9
+    assert (offsets["full"] > half_length).mean() > 0.2
+    with pytest.raises(ValueError, match="offsets must be one of full, centre"):
+        PushSampler(task.problem, offsets="middle")
+
+
 @pytest.mark.parametrize("engine_name", ["quasistatic", "box2d"])
 def test_block_region_inner_keeps_blocks_out_of_the_band_but_not_the_pusher(engine_name):
     from rearrange_drake.core.surrogate.registry import make_engine

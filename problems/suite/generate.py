@@ -136,7 +136,9 @@ def reposition() -> dict[str, dict]:
         size=48, blocks=_grey(40),
         goals=[{"blocks": {"ids": [0, 1, 2, 3, 4]}, "type": "euclidean", "points": pts5, "weights": [1, 1, 0],
                 "tolerance": 0.3}],
-        planner=_planner(90))
+        # clearing steps (benchmarks/generality.md): greedy pushes otherwise herd the free blocks
+        # into walls around the goals; seeds 0-9 at 120,000 policy steps: 9/10 solved against 6/10
+        planner=_planner(90, clear_probability=0.1))
     out["reposition-1-aligned"] = _base(
         "reposition-1-aligned", "Move block 0 to the centre, aligned (yaw 0, weights [1, 1, 5], tolerance 0.2), "
                                 "among 29 free blocks",

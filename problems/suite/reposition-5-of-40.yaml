@@ -39,3 +39,4 @@ planner:
   greedy_probability: 0.85
   rho0: 1.7
   time_limit_s: 90
+  clear_probability: 0.1

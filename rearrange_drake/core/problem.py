@@ -139,12 +139,23 @@ class PlannerParams:
     # costs) and go on from there; a branch that stalls this long without beating the best is
     # dropped and the best is perturbed again (0: never, the paper's ILS)
     kick_after_steps: int = 0
+    # where the pusher's face may meet the block it targets: "full" (any lateral offset at which
+    # the pusher hits the block, the paper's sampler) or "centre" (only offsets at which the
+    # pusher's face spans the block's centre line, less the hit margin: two-point stable fence
+    # pushes, whose turning a real plant follows far better than that of pushes on a corner,
+    # benchmarks/surrogate_vs_drake.md)
+    push_offsets: str = "full"
+    # the chance that a greedy step instead pushes a free block (no goal) that is in the way of
+    # a block not at goal out of its path, over random_distance, kept if the cost does not rise
+    # (0: never, the paper's policy; no effect on problems without free blocks)
+    clear_probability: float = 0.0
 
 
 _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
 INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_candidates", "kick_after_steps")
 """The :class:`PlannerParams` fields that are integers (the other numbers are floats)."""
 PUSH_OBSTACLES = ("none", "free", "all")
+PUSH_OFFSETS = ("full", "centre")
 BOOL_PLANNER_FIELDS = ("clear_shapes",)
 """The :class:`PlannerParams` fields that are true or false."""
 MAX_GREEDY_CANDIDATES = 256
@@ -155,7 +166,8 @@ def check_planner_value(key: str, value: Any) -> None:
     :class:`PlannerParams` field ``key``: the one rule for problem files and ``--set``."""
     if key not in _PLANNER_FIELDS:
         raise ValueError(f"is not a planner parameter (one of {', '.join(_PLANNER_FIELDS)})")
-    choices = {"velocity_set": VELOCITY_SETS, "block_region": BLOCK_REGIONS, "push_obstacles": PUSH_OBSTACLES}.get(key)
+    choices = {"velocity_set": VELOCITY_SETS, "block_region": BLOCK_REGIONS, "push_obstacles": PUSH_OBSTACLES,
+               "push_offsets": PUSH_OFFSETS}.get(key)
     if choices is not None:
         if value not in choices:
             raise ValueError(f"must be one of {', '.join(choices)}, got {excerpt(value)}")
@@ -174,7 +186,7 @@ def check_planner_value(key: str, value: Any) -> None:
                 and (top is None or value <= top)):
             bound = f" and <= {top}" if top else ""
             raise ValueError(f"must be an integer >= {low}{bound}, got {excerpt(value)}")
-    elif key == "greedy_probability":
+    elif key in ("greedy_probability", "clear_probability"):
         if not (number and 0.0 <= value <= 1.0):
             raise ValueError(f"must be a number in [0, 1], got {excerpt(value)}")
     elif key in ("prepush_clearance", "shorten_time_s"):

@@ -15,6 +15,7 @@ import math
 from typing import Optional
 
 from ..core.planning import ALGORITHMS
+from ..core.problem import PUSH_OFFSETS
 
 
 HARDWARE_OBSERVE_S = 0.5
@@ -63,6 +64,10 @@ class ClosedLoopConfig:
       (None: the problem's ``planner.prepush_clearance``, by default 5% of the smallest block
       side); more leaves room for the arm's tracking error, so the fence does not land on the
       block's edge and tip it.
+    - ``push_offsets``: the planner's ``push_offsets`` instead of the problem's (None: the
+      problem's): ``centre`` samples only pushes whose fence face spans the targeted block's
+      centre line, whose turning the Drake plant follows far better than that of pushes on a
+      corner (``benchmarks/surrogate_vs_drake.md``); ``full`` is the paper's sampler.
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
@@ -125,6 +130,7 @@ class ClosedLoopConfig:
     goal_margin_m: float = 0.0002
     replan_shorten_time_s: float = 1.0
     prepush_clearance_m: Optional[float] = None
+    push_offsets: Optional[str] = None
     planning_clock: Optional[str] = None
     greedy_head_steps: int = 3
     settle_s: float = 0.2
@@ -171,6 +177,8 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("first_estimate_timeout_s")
     nonneg("max_unseen_s", positive=True)
     nonneg("period_s", positive=True)
+    if config.push_offsets not in (None,) + PUSH_OFFSETS:
+        out.append(("push_offsets", f"must be one of {', '.join(PUSH_OFFSETS)} (or unset), got {config.push_offsets!r}"))
     if config.planning_clock not in (None, "cpu", "wall"):
         out.append(("planning_clock", f"must be cpu or wall (or unset), got {config.planning_clock!r}"))
     if not (isinstance(config.greedy_head_steps, int) and config.greedy_head_steps >= 0):

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..problem import Problem
+from ..problem import PUSH_OFFSETS, Problem
 from .shapes import intrusions
 
 _NESW = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
@@ -57,6 +57,10 @@ class PushSampler:
     (blocks with no goal, marked by ``free``, bool per block), ``all`` (every block at goal,
     free ones included) or ``none`` (the paper's sampler).
 
+    ``offsets``: ``full`` (any lateral offset at which the pusher's motion hits the block, the
+    paper's sampler) or ``centre`` (only offsets at which the pusher's face spans the block's
+    centre line, less the hit margin: fence pushes that meet a face on both sides of its middle).
+
     ``shapes`` (:func:`~rearrange_drake.core.planning.shapes.goal_shapes`): while a block of
     another goal is inside a shape's box, greedy pushes leave that shape's blocks alone and
     move the intruders (towards their own goals) first, so that a letter does not close around
@@ -65,7 +69,7 @@ class PushSampler:
 
     def __init__(self, problem: Problem, *, velocity_set_name: str | None = None,
                  clearance: float | None = None, max_tries: int = 20, obstacles: str = "none",
-                 free: np.ndarray | None = None, shapes: list | None = None):
+                 free: np.ndarray | None = None, shapes: list | None = None, offsets: str = "full"):
         self.problem = problem
         self.velocities = velocity_set(velocity_set_name or problem.planner.velocity_set)
         self.sizes = problem.block_sizes
@@ -81,6 +85,9 @@ class PushSampler:
         if obstacles not in ("none", "free", "all"):
             raise ValueError(f"obstacles must be none, free or all, got {obstacles!r}")
         self.obstacles = obstacles
+        if offsets not in PUSH_OFFSETS:
+            raise ValueError(f"offsets must be one of {', '.join(PUSH_OFFSETS)}, got {offsets!r}")
+        self.centred = offsets == "centre"
         self.shapes = list(shapes or [])
         self.free = np.zeros(len(self.sizes), dtype=bool) if free is None else np.asarray(free, dtype=bool)
         self.radius = 0.5 * np.hypot(self.sizes[:, 0], self.sizes[:, 1])  # half diagonal of each block
@@ -117,6 +124,32 @@ class PushSampler:
             if start is not None:
                 return Push((start[0], start[1], math.atan2(v[1], v[0])), (float(v[0]), float(v[1])),
                             float(dist), greedy, i)
+        return None
+
+    def sample_clearing(self, state: np.ndarray, at_goal: np.ndarray, target: np.ndarray,
+                        rng: np.random.Generator, *, distance: float) -> Push | None:
+        """A push of a free block (no goal) that is in the way of a block not at goal
+        (:meth:`obstructing`), out of that block's path, for ``distance``; None if no free block
+        is in the way or no pre-push pose was found. Marked random (executed in full)."""
+        movers = np.flatnonzero(~at_goal & ~self.free)
+        pool = np.flatnonzero(self.free)
+        if len(movers) == 0 or len(pool) == 0:
+            return None
+        obstacles, dirs = self.obstructing(state, movers, target, pool)
+        if len(obstacles) == 0:
+            return None
+        for _ in range(self.max_tries):
+            k = int(rng.integers(len(obstacles)))
+            i = int(obstacles[k])
+            if self.velocities is None:
+                v = np.asarray(dirs[k], dtype=float)
+            else:  # a direction of the set that takes it out of the path, not along it
+                out = self.velocities[self.velocities @ dirs[k] > 1e-9]
+                v = out[rng.integers(len(out))] if len(out) else self.velocities[rng.integers(len(self.velocities))]
+            start = self._prepush(state, i, v, rng)
+            if start is not None:
+                return Push((start[0], start[1], math.atan2(v[1], v[0])), (float(v[0]), float(v[1])),
+                            float(distance), False, i)
         return None
 
     def obstructing(self, state: np.ndarray, movers: np.ndarray, target: np.ndarray, pool: np.ndarray
@@ -170,7 +203,7 @@ class PushSampler:
         if self.velocities is None:
             u = lat[i]  # V_com: the push line passes through the object centre
         else:
-            reach = el[i] + self.phl - self.hit_margin
+            reach = max(self.phl - self.hit_margin, 0.0) if self.centred else el[i] + self.phl - self.hit_margin
             u = lat[i] + rng.uniform(-reach, reach)
         s = along[i] - ea[i] - self.pht - self.clearance
         # back up along -v past every block in the pusher's lateral band

@@ -94,6 +94,7 @@ class Planner:
                        else make_engine(engine, task, block_region=self.params.block_region))
         self.sampler = PushSampler(task.problem, velocity_set_name=self.params.velocity_set,
                                    clearance=self.params.prepush_clearance, obstacles=self.params.push_obstacles,
+                                   offsets=self.params.push_offsets,
                                    free=self.engine.goals.arrays.block_group < 0,
                                    shapes=goal_shapes(task) if self.params.clear_shapes else None)
         if pusher_bounds is not None or block_margin:
@@ -101,7 +102,8 @@ class Planner:
         check_substeps(task, self.params, self.engine)
         self.policy = EpsilonGreedyPolicy(self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
                                           random_distance=self.params.random_distance,
-                                          greedy_candidates=self.params.greedy_candidates)
+                                          greedy_candidates=self.params.greedy_candidates,
+                                          clear_probability=self.params.clear_probability)
         self.compile_time_s: float | None = None
         self._shorten_policy: EpsilonGreedyPolicy | None = None
 

@@ -7,6 +7,9 @@ A greedy push that does not lower the cost is a zero-length push: nothing is exe
 With ``greedy_candidates`` K > 1 a greedy step samples K pushes, rolls them out as one
 batch and executes the one that lowers the cost most (K = 1 is the paper's policy).
 A random push that would carry a block out of the workspace is invalid and dropped.
+With ``clear_probability`` p > 0 (problems with blocks that have no goal), a greedy step is,
+with probability p, spent instead on a free block in the way of a block not at goal: pushed
+out of that block's path over d_r and kept if the cost does not rise.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ class EpsilonGreedyPolicy:
     """Samples and rolls out one push at a time."""
 
     def __init__(self, engine: PushEngine, sampler: PushSampler, *, greedy_distance: float,
-                 random_distance: float, greedy_candidates: int = 1):
+                 random_distance: float, greedy_candidates: int = 1, clear_probability: float = 0.0):
         if int(greedy_candidates) < 1:
             raise ValueError(f"greedy_candidates must be >= 1, got {greedy_candidates!r}")
         self.engine = engine
@@ -56,6 +59,10 @@ class EpsilonGreedyPolicy:
         self.greedy_distance = greedy_distance
         self.random_distance = random_distance
         self.greedy_candidates = int(greedy_candidates)
+        if not 0.0 <= float(clear_probability) <= 1.0:
+            raise ValueError(f"clear_probability must be in [0, 1], got {clear_probability!r}")
+        # only problems with free blocks draw for clearing pushes (the others keep their random stream)
+        self.clear_probability = float(clear_probability) if sampler.free.any() else 0.0
         self.samples = 0  # policy steps taken
         self.failed_samples = 0  # no pre-push pose found
         self.reject = None  # optional (state, Push) -> bool: pushes never to execute (e.g. aborted by a robot)
@@ -66,6 +73,8 @@ class EpsilonGreedyPolicy:
         self.samples += 1
         greedy = bool(rng.random() < greedy_probability)
         at_goal, target = self.goals.status(state)
+        if greedy and self.clear_probability > 0.0 and rng.random() < self.clear_probability:
+            return self._clearing(state, cost, at_goal, target, rng)
         if greedy and self.greedy_candidates > 1:
             return self._best_greedy(state, cost, at_goal, target, rng)
         push = self.sampler.sample(state, at_goal, target, rng, greedy=greedy,
@@ -79,6 +88,20 @@ class EpsilonGreedyPolicy:
         if not r.valid or r.distance <= 0.0:
             return None
         if greedy and not r.cost < cost - 1e-12:
+            return None
+        return PlanStep(push, r.distance, r.state, r.cost)
+
+    def _clearing(self, state, cost, at_goal, target, rng) -> PlanStep | None:
+        """A greedy step spent clearing the way: a free block in the way of a block not at goal
+        pushed out of its path, in full, kept if the cost does not rise."""
+        push = self.sampler.sample_clearing(state, at_goal, target, rng, distance=self.random_distance)
+        if push is None:
+            self.failed_samples += 1
+            return None
+        if self.reject is not None and self.reject(state, push):
+            return None
+        r = self.engine.push(state, push.start, push.direction, push.max_distance, greedy=False)
+        if not r.valid or r.distance <= 0.0 or r.cost > cost + 1e-12:
             return None
         return PlanStep(push, r.distance, r.state, r.cost)
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..goals import Goals
-from ..problem import Task
+from ..problem import PUSH_OFFSETS, Task
 from .actions import Push
 from .forbidden import Forbidden, pose_errors
 from .planner import Planner
@@ -72,6 +72,8 @@ class ReplanSettings:
       bounds it, and bounds the first plan's), so that replans stay quick.
     - ``prepush_clearance``: the planner's pre-push clearance (length units) instead of the
       problem's ``planner.prepush_clearance`` (None: the problem's).
+    - ``push_offsets``: the planner's ``push_offsets`` (``full`` | ``centre``) instead of the
+      problem's (None: the problem's).
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
@@ -96,6 +98,7 @@ class ReplanSettings:
     goal_margin: float = 0.0
     shorten_time_s: float = 1.0
     prepush_clearance: float | None = None
+    push_offsets: str | None = None
     clock: str = "wall"
     greedy_head_steps: int = 0
 
@@ -108,6 +111,8 @@ class ReplanSettings:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):
             raise ValueError(f"greedy_head_steps must be an integer >= 0, got {self.greedy_head_steps!r}")
+        if self.push_offsets not in (None,) + PUSH_OFFSETS:
+            raise ValueError(f"push_offsets must be one of {', '.join(PUSH_OFFSETS)} or None, got {self.push_offsets!r}")
         if self.max_stalled_replans < 1:
             raise ValueError(f"max_stalled_replans must be >= 1, got {self.max_stalled_replans}")
 
@@ -168,6 +173,8 @@ class Replanner:
         params = self.task.problem.planner
         if s.prepush_clearance is not None:
             params = replace(params, prepush_clearance=float(s.prepush_clearance))
+        if s.push_offsets is not None:
+            params = replace(params, push_offsets=s.push_offsets)
         self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine, params=params,
                                pusher_bounds=s.pusher_bounds, block_margin=s.block_margin, clock=CLOCKS[s.clock])
         self.goals: Goals = self.planner.engine.goals

@@ -34,6 +34,7 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           goal_margin=config.goal_margin_m / mpu, shorten_time_s=config.replan_shorten_time_s,
                           prepush_clearance=(None if config.prepush_clearance_m is None
                                              else config.prepush_clearance_m / mpu),
+                          push_offsets=config.push_offsets,
                           clock=resolved_planning_clock(config, hardware=hardware),
                           greedy_head_steps=config.greedy_head_steps)
 
