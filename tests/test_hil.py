@@ -197,7 +197,11 @@ def test_hil_holds_while_status_is_lost_then_resumes(hardware_sim, tmp_path):
     gaps = np.diff(ts)
     k = int(np.argmax(gaps))
     gap0, gap1 = ts[k], ts[k + 1]
-    assert 0.5 < gap1 - gap0 < 2.5  # 1 s simulated; this listener stamps messages as it handles them
+    # the drop is 1 s of the simulator's time, which the statuses carry (utime); the listener's wall
+    # clock stamps messages as it handles them, so its gap is longer when the machine is loaded
+    sim_gap_s = (listener.statuses[k + 1][1].utime - listener.statuses[k][1].utime) * 1e-6
+    assert 0.9 < sim_gap_s < 1.3, sim_gap_s
+    assert gap1 - gap0 > 0.5
     # Within the gap (after the guard's staleness limit, with margin for the message transit),
     # every command repeats one held position: no command computed past the last status is sent.
     held = [np.array(m.joint_position) for t, m in listener.commands if gap0 + STALE_S + 0.15 < t < gap1 - 0.05]
