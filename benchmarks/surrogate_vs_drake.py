@@ -238,28 +238,33 @@ class Evaluator:
             problem = parse_problem(yaml.safe_load(text), source=name)
             self.tasks[name] = problem.make_task(0)
 
-    def errors(self, pusher_friction: float, block_friction: float, idx=None, extra=False):
-        """(position errors mm, angle errors rad, invalid predictions) over moved blocks of the
-        selected pushes; with ``extra`` also the signed along-push errors (Drake minus
-        surrogate, mm) of moved blocks and the position errors of the targeted blocks."""
+    def predictions(self, pusher_friction: float, block_friction: float, idx=None):
+        """For each selected push: (record, state before, Drake's state after, the surrogate's
+        prediction (the state before if invalid), whether it was valid, the moved-blocks mask)."""
         from rearrange_drake.core.problem import SurrogateParams
         from rearrange_drake.core.surrogate.registry import make_engine
 
         params = SurrogateParams(pusher_friction=float(pusher_friction), block_friction=float(block_friction))
         engines = {name: make_engine("quasistatic", task, params) for name, task in self.tasks.items()}
-        pos, ang, invalid, along, targeted = [], [], 0, [], []
         for i, r in enumerate(self.records):
             if idx is not None and i not in idx:
                 continue
             before, after = np.array(r["before"]), np.array(r["after"])
             res = engines[r["problem"]].push(before, r["start"], r["direction"], r["distance"], greedy=False)
             pred = res.state if res.valid else before
-            invalid += not res.valid
             moved_d = (np.hypot(*(after - before)[:, :2].T) > MOVE_POS_MM) | \
                       (_ang(after[:, 2], before[:, 2]) > MOVE_ANG_RAD)
             moved_p = (np.hypot(*(pred - before)[:, :2].T) > MOVE_POS_MM) | \
                       (_ang(pred[:, 2], before[:, 2]) > MOVE_ANG_RAD)
-            m = moved_d | moved_p
+            yield r, before, after, pred, res.valid, moved_d | moved_p
+
+    def errors(self, pusher_friction: float, block_friction: float, idx=None, extra=False):
+        """(position errors mm, angle errors rad, invalid predictions) over moved blocks of the
+        selected pushes; with ``extra`` also the signed along-push errors (Drake minus
+        surrogate, mm) of moved blocks and the position errors of the targeted blocks."""
+        pos, ang, invalid, along, targeted = [], [], 0, [], []
+        for r, before, after, pred, valid, m in self.predictions(pusher_friction, block_friction, idx):
+            invalid += not valid
             pos.extend(np.hypot(*(pred - after)[m, :2].T))
             ang.extend(_ang(pred[m, 2], after[m, 2]))
             along.extend((after - pred)[m, :2] @ np.asarray(r["direction"]))
@@ -358,23 +363,12 @@ def by_offset(data: dict, params=(0.3, 0.3)) -> list[dict]:
     """Errors of the surrogate by the pusher's lateral offset from the targeted block's centre:
     per bin, the targeted block's angle and position errors and those of all moved blocks, over
     the records of ``data`` and of its ``extra_runs``."""
-    from rearrange_drake.core.problem import SurrogateParams
-    from rearrange_drake.core.surrogate.registry import make_engine
-
     rows = []
     for part in [data] + list(data.get("extra_runs") or []):
-        ev = Evaluator(part)
-        sp = SurrogateParams(pusher_friction=params[0], block_friction=params[1])
-        engines = {name: make_engine("quasistatic", task, sp) for name, task in ev.tasks.items()}
-        for r in ev.records:
-            before, after = np.array(r["before"]), np.array(r["after"])
-            res = engines[r["problem"]].push(before, r["start"], r["direction"], r["distance"], greedy=False)
-            pred = res.state if res.valid else before
+        for r, before, after, pred, _, moved in Evaluator(part).predictions(*params):
             v = np.asarray(r["direction"], dtype=float)
             k = int(r["block"])
             offset = abs(float((before[k, :2] - np.asarray(r["start"][:2])) @ np.array([-v[1], v[0]])))
-            moved = ((np.hypot(*(after - before)[:, :2].T) > MOVE_POS_MM) | (_ang(after[:, 2], before[:, 2]) > MOVE_ANG_RAD)
-                     | (np.hypot(*(pred - before)[:, :2].T) > MOVE_POS_MM) | (_ang(pred[:, 2], before[:, 2]) > MOVE_ANG_RAD))
             ang = _ang(pred[:, 2], after[:, 2])
             pos = np.hypot(*(pred - after)[:, :2].T)
             rows.append((offset, ang[k], pos[k], ang[moved], pos[moved]))

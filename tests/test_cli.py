@@ -277,12 +277,10 @@ def test_render_task_direct(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_render_marks_the_blocks_without_goals(tmp_path):
-    from rearrange_drake.core.render import free_blocks, render_task
+def test_render_draws_a_problem_with_blocks_without_goals(tmp_path):
+    from rearrange_drake.core.render import render_task
 
     task = load_problem(str(REPO / "problems" / "suite" / "reposition-5-of-40.yaml")).make_task(0)
-    assert free_blocks(task).tolist() == [False] * 5 + [True] * 35
-    assert not free_blocks(load_problem("sorting-24").make_task(0)).any()
     png = render_task(task, task.initial_state, task.initial_state, tmp_path / "repo.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -96,15 +96,16 @@ def _draw_panel(ax, task: Task, state: np.ndarray, heading: str, pushes=None) ->
                 ax.plot([s[0]], [s[1]], marker="+", color=_outline(color), markersize=4, mew=0.8,
                         alpha=0.8, zorder=4.5)
     # blocks: those without a goal pale, so that the blocks to rearrange stand out among them
-    free = free_blocks(task)
+    from .goals import Goals
+
+    goals = Goals(task)
+    free = goals.arrays.block_group < 0
     for i, b in enumerate(problem.blocks):
         ax.add_patch(Polygon(box_corners(state[i], b.size), closed=True, facecolor=b.color,
                              alpha=0.3 if free[i] else 0.9, edgecolor="#777777" if free[i] else "#222222",
                              linewidth=0.4 if free[i] else 0.6, zorder=3))
     if free.any():  # a few blocks among free ones: a dotted line from each one not at goal to its target
-        from .goals import Goals
-
-        at_goal, target = Goals(task).status(state)
+        at_goal, target = goals.status(state)
         for i in np.flatnonzero(~free & ~at_goal):
             ax.plot([state[i, 0], target[i, 0]], [state[i, 1], target[i, 1]], color=_outline(problem.blocks[i].color),
                     linewidth=0.9, linestyle=":", zorder=4.6)
@@ -124,14 +125,6 @@ def _draw_panel(ax, task: Task, state: np.ndarray, heading: str, pushes=None) ->
     for spine in ax.spines.values():
         spine.set_visible(False)
     ax.set_title(heading, fontsize=10)
-
-
-def free_blocks(task: Task) -> np.ndarray:
-    """Bool per block: True for blocks that no goal constrains (drawn pale)."""
-    free = np.ones(task.problem.num_blocks, dtype=bool)
-    for g in task.goals:
-        free[list(g.block_ids)] = False
-    return free
 
 
 def _at_goal_text(task: Task, state: np.ndarray) -> str:

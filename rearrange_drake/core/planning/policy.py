@@ -73,35 +73,25 @@ class EpsilonGreedyPolicy:
         self.samples += 1
         greedy = bool(rng.random() < greedy_probability)
         at_goal, target = self.goals.status(state)
-        if greedy and self.clear_probability > 0.0 and rng.random() < self.clear_probability:
-            return self._clearing(state, cost, at_goal, target, rng)
-        if greedy and self.greedy_candidates > 1:
+        # a clearing step: a free block in the way pushed out of the path, in full, kept if the cost does not rise
+        clearing = greedy and self.clear_probability > 0.0 and rng.random() < self.clear_probability
+        if clearing:
+            push = self.sampler.sample_clearing(state, at_goal, target, rng, distance=self.random_distance)
+        elif greedy and self.greedy_candidates > 1:
             return self._best_greedy(state, cost, at_goal, target, rng)
-        push = self.sampler.sample(state, at_goal, target, rng, greedy=greedy,
-                                   greedy_distance=self.greedy_distance, random_distance=self.random_distance)
+        else:
+            push = self.sampler.sample(state, at_goal, target, rng, greedy=greedy,
+                                       greedy_distance=self.greedy_distance, random_distance=self.random_distance)
         if push is None:
             self.failed_samples += 1
             return None
         if self.reject is not None and self.reject(state, push):
             return None
-        r = self.engine.push(state, push.start, push.direction, push.max_distance, greedy=greedy)
+        steered = greedy and not clearing
+        r = self.engine.push(state, push.start, push.direction, push.max_distance, greedy=steered)
         if not r.valid or r.distance <= 0.0:
             return None
-        if greedy and not r.cost < cost - 1e-12:
-            return None
-        return PlanStep(push, r.distance, r.state, r.cost)
-
-    def _clearing(self, state, cost, at_goal, target, rng) -> PlanStep | None:
-        """A greedy step spent clearing the way: a free block in the way of a block not at goal
-        pushed out of its path, in full, kept if the cost does not rise."""
-        push = self.sampler.sample_clearing(state, at_goal, target, rng, distance=self.random_distance)
-        if push is None:
-            self.failed_samples += 1
-            return None
-        if self.reject is not None and self.reject(state, push):
-            return None
-        r = self.engine.push(state, push.start, push.direction, push.max_distance, greedy=False)
-        if not r.valid or r.distance <= 0.0 or r.cost > cost + 1e-12:
+        if (steered and not r.cost < cost - 1e-12) or (clearing and r.cost > cost + 1e-12):
             return None
         return PlanStep(push, r.distance, r.state, r.cost)
 
