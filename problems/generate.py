@@ -45,9 +45,11 @@ block-aligned (pitch 25.4 mm), half a block apart, on a diagonal baseline (each 
 one block lower than the one before), centred. The blocks start pre-sorted by colour:
 each colour at random in its own quadrant of the inner region. The paper ran the
 epsilon-greedy policy (greedy probability 0.9999, d_g 100 mm, d_r 25 mm) for up to 30
-minutes on the robot; 120 s is our planning budget. Our addition: greedy steps take the
-best of 4 sampled pushes (greedy_candidates: 4): about 30% fewer pushes than the paper's
-first improving one, same success (benchmarks/plan_length.md).
+minutes on the robot; 120 s is our planning budget. Our additions: greedy steps take the
+best of 4 sampled pushes (greedy_candidates: 4), and execute it only if it lowers the cost
+by 1 mm or more or brings one more block within tolerance (greedy_min_gain: 1, a third of
+the tolerance): together about 60% fewer pushes than the paper's first improving push, same
+success (benchmarks/plan_length.md).
 Packing factor 32 * 25.4^2 / (380 * 270) = 0.20."""
 
 
@@ -63,6 +65,7 @@ def library_files() -> dict[str, tuple[dict, str]]:
         "Arrange 9 blue I, 6 yellow c, 10 red R, 7 green a into the word IcRa on a diagonal baseline "
         "(paper VI-C Word-IcRa, real scale in mm, pf 0.20)"))
     word["planner"]["greedy_candidates"] = 4
+    word["planner"]["greedy_min_gain"] = 1.0
     out["word-icra.yaml"] = (word, WORD_HEADER)
     return out
 

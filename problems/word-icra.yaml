@@ -8,9 +8,11 @@
 # one block lower than the one before), centred. The blocks start pre-sorted by colour:
 # each colour at random in its own quadrant of the inner region. The paper ran the
 # epsilon-greedy policy (greedy probability 0.9999, d_g 100 mm, d_r 25 mm) for up to 30
-# minutes on the robot; 120 s is our planning budget. Our addition: greedy steps take the
-# best of 4 sampled pushes (greedy_candidates: 4): about 30% fewer pushes than the paper's
-# first improving one, same success (benchmarks/plan_length.md).
+# minutes on the robot; 120 s is our planning budget. Our additions: greedy steps take the
+# best of 4 sampled pushes (greedy_candidates: 4), and execute it only if it lowers the cost
+# by 1 mm or more or brings one more block within tolerance (greedy_min_gain: 1, a third of
+# the tolerance): together about 60% fewer pushes than the paper's first improving push, same
+# success (benchmarks/plan_length.md).
 # Packing factor 32 * 25.4^2 / (380 * 270) = 0.20.
 name: word-icra
 description: Arrange 9 blue I, 6 yellow c, 10 red R, 7 green a into the word IcRa on a diagonal baseline
@@ -112,3 +114,4 @@ planner:
   rho0: 1.7
   time_limit_s: 120.0
   greedy_candidates: 4
+  greedy_min_gain: 1.0

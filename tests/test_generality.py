@@ -188,6 +188,51 @@ def test_word_problems_get_a_time_limit_that_grows_with_the_word():
     assert n > 128 and long["planner"]["time_limit_s"] == word_time_limit_s(n) > 120
 
 
+def test_a_letters_own_block_in_its_hole_is_an_intruder_with_clear_holes():
+    from rearrange_drake.core.planning.shapes import _holes, goal_shapes, intrusions
+
+    problem = load_problem("word-icra")
+    task = problem.make_task(0)
+    r = goal_shapes(task)[2]  # the R: ten slots on a 3 x 5 grid of 25.4 mm
+    assert r.half_cell == pytest.approx(12.7) and len(r.holes) == 5
+    assert any(np.allclose(h, [44.45, 12.7]) for h in r.holes)  # its counter
+    state = task.initial_state.copy()
+    state[~r.members, 0] = -1000.0  # no block of another letter in the R's box
+    own = int(np.flatnonzero(r.members)[0])
+    state[own, :2] = [44.45 + 5.0, 12.7 - 5.0]  # in the counter, off its centre
+    held, intruders = intrusions(state, [r])
+    assert not intruders[own] and not held.any()  # the paper-style rule sees no intruder
+    held, intruders = intrusions(state, [r], holes=True)
+    assert intruders[own] and held[r.members].all()
+    state[own, :2] = [44.45 + 13.0, 12.7]  # past the cell's edge: in a slot's cell, not the hole
+    assert not intrusions(state, [r], holes=True)[1][own]
+
+    planner = Planner(task, params=replace(problem.planner, clear_holes=True))
+    assert planner.sampler.holes
+    state = task.initial_state.copy()
+    state[own, :2] = [44.45, 12.7]
+    at_goal, target = planner.engine.goals.status(state)
+    rng = np.random.default_rng(0)
+    picked = {planner.sampler.sample(state, at_goal, target, rng, greedy=True, greedy_distance=100,
+                                     random_distance=25).block for _ in range(100)}
+    _, intruders = intrusions(state, planner.sampler.shapes, holes=True)
+    # the R's other blocks wait (unless they are intruders in another letter's box themselves)
+    assert own in picked and not any(r.members[i] and not intruders[i] for i in picked)
+    # slots off a one-block grid: no holes (the rule does not apply)
+    assert _holes(np.array([[0.0, 0.0], [25.4, 0.0], [40.0, 10.0]]), 25.4).shape == (0, 2)
+    assert _holes(np.array([[0.0, 0.0], [50.8, 0.0]]), 25.4).tolist() == [[25.4, 0.0]]
+
+
+def test_word_icra_skips_greedy_pushes_under_a_third_of_its_tolerance():
+    from rearrange_drake.core.words import make_word_problem
+
+    assert load_problem("word-icra").planner.greedy_min_gain == 1.0
+    assert load_problem("word-icra").planner.greedy_candidates == 4
+    # other words keep the paper's step: with the first improving push the threshold lost
+    # trials on the suite's words (benchmarks/generality.md)
+    assert "greedy_min_gain" not in make_word_problem("IcRa")["planner"]
+
+
 def _stuck_plan(kick_after_steps, max_iterations=20000):
     """singulate-2-corners seed 3: ILS reaches 32/33 within a few hundred steps and then stalls
     (the last block sits outside a full region; seen in the suite campaign)."""

@@ -67,6 +67,55 @@ def test_more_greedy_candidates_give_shorter_plans():
     assert pushes[8] < pushes[1]
 
 
+def _worth_it(goals, x, cost, step, gain):
+    return cost - step.cost >= gain - 1e-9 or goals.num_at_goal(step.state) > goals.num_at_goal(x)
+
+
+@pytest.mark.parametrize("k", [1, 4])
+def test_min_gain_keeps_only_greedy_pushes_that_gain_enough(k):
+    """Same draws, with and without greedy_min_gain: the thresholded policy executes the same
+    push (the best of K) or nothing, and nothing only when that push lowers the cost by less than
+    the gain and brings no block to goal."""
+    gain = 3.0
+    task = _task(0, greedy_candidates=k)
+    plain = Planner(task).policy
+    strict = Planner(_task(0, greedy_candidates=k, greedy_min_gain=gain)).policy
+    assert strict.greedy_min_gain == gain and plain.greedy_min_gain == 0.0
+    goals = plain.goals
+    rng = np.random.default_rng(11)
+    x = task.initial_state
+    dropped = kept = 0
+    for _ in range(300):
+        cost = goals.cost(x)
+        replay = copy.deepcopy(rng)
+        a = plain.step(x, cost, 1.0, rng)
+        b = strict.step(x, cost, 1.0, replay)
+        if a is None:
+            assert b is None
+            continue
+        if b is None:
+            dropped += 1
+            assert not _worth_it(goals, x, cost, a, gain)
+        else:
+            kept += 1
+            assert _worth_it(goals, x, cost, b, gain)
+            assert b.push == a.push and b.cost == a.cost
+        x = a.state  # walk on with the plain policy, through states with small and large gains
+    assert dropped > 0 and kept > 0  # both cases came up, so the test means something
+
+
+def test_planner_with_min_gain_solves_with_worthwhile_greedy_pushes():
+    task = _task(2, greedy_min_gain=2.0)
+    result = Planner(task).plan(seed=2, time_limit_s=20)
+    assert result.solved
+    goals = Goals(task)
+    x = task.initial_state
+    for st in result.steps:
+        if st.push.greedy:
+            assert _worth_it(goals, x, goals.cost(x), st, 2.0)
+        x = st.state
+
+
 def test_prune_drops_a_push_the_plan_does_not_need():
     task = _task(0)
     planner = Planner(task)
@@ -127,7 +176,9 @@ def test_path_lengths():
 
 @pytest.mark.parametrize("key, value", [("greedy_candidates", 0), ("greedy_candidates", 2.5),
                                         ("greedy_candidates", 100000), ("greedy_candidates", True),
-                                        ("shorten_time_s", -1.0), ("shorten_time_s", float("nan"))])
+                                        ("shorten_time_s", -1.0), ("shorten_time_s", float("nan")),
+                                        ("greedy_min_gain", -0.5), ("greedy_min_gain", float("inf")),
+                                        ("greedy_min_gain", "1 mm")])
 def test_bad_settings_are_refused(key, value):
     with pytest.raises(ValueError, match="must be"):
         check_planner_value(key, value)
@@ -136,3 +187,5 @@ def test_bad_settings_are_refused(key, value):
 def test_good_settings_pass():
     check_planner_value("greedy_candidates", 16)
     check_planner_value("shorten_time_s", 0.0)
+    check_planner_value("greedy_min_gain", 0.0)
+    check_planner_value("greedy_min_gain", 1)

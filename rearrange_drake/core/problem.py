@@ -130,6 +130,11 @@ class PlannerParams:
     # the shape's own blocks alone, so the shape does not close around it (false: the paper's
     # policy; no effect on problems without such goals)
     clear_shapes: bool = True
+    # with clear_shapes: a shape's own block in one of its holes (a cell of a block-aligned
+    # letter's grid that is no slot, e.g. the counter of R) also counts as an intruder, moved
+    # first while the letter's other blocks wait, so the letter does not close around it
+    # (false: only blocks of other goals count; benchmarks/plan_length.md)
+    clear_holes: bool = False
     # where pushed blocks must stay: "inner" (only the pusher may enter the
     # out-of-bounds band: the paper's purpose for it) or "workspace" (blocks may enter
     # the band too); see surrogate.base.block_bounds
@@ -149,6 +154,11 @@ class PlannerParams:
     # a block not at goal out of its path, over random_distance, kept if the cost does not rise
     # (0: never, the paper's policy; no effect on problems without free blocks)
     clear_probability: float = 0.0
+    # the least a greedy push must lower the cost by (cost units: weighted length) to be executed,
+    # unless it brings one more block within tolerance: no pushes that gain a hair (0: any
+    # decrease, the paper's policy); Word-IcRa's plans lost 40% of their pushes with 1 mm
+    # (benchmarks/plan_length.md)
+    greedy_min_gain: float = 0.0
 
 
 _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
@@ -156,7 +166,7 @@ INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_ca
 """The :class:`PlannerParams` fields that are integers (the other numbers are floats)."""
 PUSH_OBSTACLES = ("none", "free", "all")
 PUSH_OFFSETS = ("full", "centre")
-BOOL_PLANNER_FIELDS = ("clear_shapes",)
+BOOL_PLANNER_FIELDS = ("clear_shapes", "clear_holes")
 """The :class:`PlannerParams` fields that are true or false."""
 MAX_GREEDY_CANDIDATES = 256
 
@@ -189,7 +199,7 @@ def check_planner_value(key: str, value: Any) -> None:
     elif key in ("greedy_probability", "clear_probability"):
         if not (number and 0.0 <= value <= 1.0):
             raise ValueError(f"must be a number in [0, 1], got {excerpt(value)}")
-    elif key in ("prepush_clearance", "shorten_time_s"):
+    elif key in ("prepush_clearance", "shorten_time_s", "greedy_min_gain"):
         if not (number and value >= 0.0):
             null = " or null" if key == "prepush_clearance" else ""
             raise ValueError(f"must be a number >= 0{null}, got {excerpt(value)}")

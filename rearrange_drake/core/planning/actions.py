@@ -64,12 +64,14 @@ class PushSampler:
     ``shapes`` (:func:`~rearrange_drake.core.planning.shapes.goal_shapes`): while a block of
     another goal is inside a shape's box, greedy pushes leave that shape's blocks alone and
     move the intruders (towards their own goals) first, so that a letter does not close around
-    them (unless nothing else is left to push).
+    them (unless nothing else is left to push). With ``holes`` a shape's own block in one of its
+    holes counts as an intruder too (:func:`~rearrange_drake.core.planning.shapes.intrusions`).
     """
 
     def __init__(self, problem: Problem, *, velocity_set_name: str | None = None,
                  clearance: float | None = None, max_tries: int = 20, obstacles: str = "none",
-                 free: np.ndarray | None = None, shapes: list | None = None, offsets: str = "full"):
+                 free: np.ndarray | None = None, shapes: list | None = None, offsets: str = "full",
+                 holes: bool = False):
         self.problem = problem
         self.velocities = velocity_set(velocity_set_name or problem.planner.velocity_set)
         self.sizes = problem.block_sizes
@@ -89,6 +91,7 @@ class PushSampler:
             raise ValueError(f"offsets must be one of {', '.join(PUSH_OFFSETS)}, got {offsets!r}")
         self.centred = offsets == "centre"
         self.shapes = list(shapes or [])
+        self.holes = bool(holes)
         self.free = np.zeros(len(self.sizes), dtype=bool) if free is None else np.asarray(free, dtype=bool)
         self.radius = 0.5 * np.hypot(self.sizes[:, 0], self.sizes[:, 1])  # half diagonal of each block
 
@@ -101,7 +104,7 @@ class PushSampler:
         if len(candidates) == 0:
             return None
         if greedy and self.shapes:
-            held, intruders = intrusions(state, self.shapes)
+            held, intruders = intrusions(state, self.shapes, holes=self.holes)
             if held.any():
                 first = np.flatnonzero(~at_goal & (intruders | ~held))
                 if len(first):

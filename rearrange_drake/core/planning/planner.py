@@ -96,14 +96,16 @@ class Planner:
                                    clearance=self.params.prepush_clearance, obstacles=self.params.push_obstacles,
                                    offsets=self.params.push_offsets,
                                    free=self.engine.goals.arrays.block_group < 0,
-                                   shapes=goal_shapes(task) if self.params.clear_shapes else None)
+                                   shapes=goal_shapes(task) if self.params.clear_shapes else None,
+                                   holes=self.params.clear_holes)
         if pusher_bounds is not None or block_margin:
             set_regions(self.engine, self.sampler, pusher_bounds=pusher_bounds, block_margin=block_margin)
         check_substeps(task, self.params, self.engine)
         self.policy = EpsilonGreedyPolicy(self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
                                           random_distance=self.params.random_distance,
                                           greedy_candidates=self.params.greedy_candidates,
-                                          clear_probability=self.params.clear_probability)
+                                          clear_probability=self.params.clear_probability,
+                                          greedy_min_gain=self.params.greedy_min_gain)
         self.compile_time_s: float | None = None
         self._shorten_policy: EpsilonGreedyPolicy | None = None
 
@@ -149,7 +151,8 @@ class Planner:
         if k > 1 and self._shorten_policy is None:
             self._shorten_policy = EpsilonGreedyPolicy(
                 self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
-                random_distance=self.params.random_distance, greedy_candidates=k)
+                random_distance=self.params.random_distance, greedy_candidates=k,
+                greedy_min_gain=self.params.greedy_min_gain)
         attempt = 0
         while k > 1 and (max_iterations is None or attempt < 4):
             left = research_end - self.clock()

@@ -10,6 +10,9 @@ A random push that would carry a block out of the workspace is invalid and dropp
 With ``clear_probability`` p > 0 (problems with blocks that have no goal), a greedy step is,
 with probability p, spent instead on a free block in the way of a block not at goal: pushed
 out of that block's path over d_r and kept if the cost does not rise.
+With ``greedy_min_gain`` g > 0 a greedy push is kept only if it lowers the cost by at least g
+(cost units: weighted length) or brings one more block within tolerance: pushes that gain a
+hair are not executed (0: any decrease, the paper's policy).
 """
 
 from __future__ import annotations
@@ -50,7 +53,8 @@ class EpsilonGreedyPolicy:
     """Samples and rolls out one push at a time."""
 
     def __init__(self, engine: PushEngine, sampler: PushSampler, *, greedy_distance: float,
-                 random_distance: float, greedy_candidates: int = 1, clear_probability: float = 0.0):
+                 random_distance: float, greedy_candidates: int = 1, clear_probability: float = 0.0,
+                 greedy_min_gain: float = 0.0):
         if int(greedy_candidates) < 1:
             raise ValueError(f"greedy_candidates must be >= 1, got {greedy_candidates!r}")
         self.engine = engine
@@ -63,6 +67,9 @@ class EpsilonGreedyPolicy:
             raise ValueError(f"clear_probability must be in [0, 1], got {clear_probability!r}")
         # only problems with free blocks draw for clearing pushes (the others keep their random stream)
         self.clear_probability = float(clear_probability) if sampler.free.any() else 0.0
+        if not (math.isfinite(float(greedy_min_gain)) and float(greedy_min_gain) >= 0.0):
+            raise ValueError(f"greedy_min_gain must be a number >= 0, got {greedy_min_gain!r}")
+        self.greedy_min_gain = float(greedy_min_gain)
         self.samples = 0  # policy steps taken
         self.failed_samples = 0  # no pre-push pose found
         self.reject = None  # optional (state, Push) -> bool: pushes never to execute (e.g. aborted by a robot)
@@ -91,9 +98,19 @@ class EpsilonGreedyPolicy:
         r = self.engine.push(state, push.start, push.direction, push.max_distance, greedy=steered)
         if not r.valid or r.distance <= 0.0:
             return None
-        if (steered and not r.cost < cost - 1e-12) or (clearing and r.cost > cost + 1e-12):
+        if steered and not r.cost < cost - 1e-12:
+            return None
+        if steered and self.greedy_min_gain > 0.0 and not self._worth(state, cost, r.cost, r.state):
+            return None
+        if clearing and r.cost > cost + 1e-12:
             return None
         return PlanStep(push, r.distance, r.state, r.cost)
+
+    def _worth(self, state: np.ndarray, cost: float, new_cost: float, new_state: np.ndarray) -> bool:
+        """Whether lowering the cost from ``cost`` to ``new_cost`` (reached at ``new_state``) is
+        worth a push: by ``greedy_min_gain`` at least, or with one more block at goal."""
+        return (new_cost <= cost - self.greedy_min_gain
+                or self.goals.num_at_goal(new_state) > self.goals.num_at_goal(state))
 
     def _best_greedy(self, state, cost, at_goal, target, rng) -> PlanStep | None:
         """The greedy push, of ``greedy_candidates`` sampled, that lowers the cost most."""
@@ -114,4 +131,6 @@ class EpsilonGreedyPolicy:
         if not ok.any():
             return None
         j = int(np.flatnonzero(ok)[np.argmin(b.cost[ok])])
+        if self.greedy_min_gain > 0.0 and not self._worth(state, cost, float(b.cost[j]), b.states[j]):
+            return None
         return PlanStep(pushes[j], float(b.distance[j]), np.array(b.states[j]), float(b.cost[j]))

@@ -5,6 +5,12 @@ block of another goal lies inside a letter's box (in a hole, or where the letter
 pushing the letter's own blocks in first can wall it in: the paper's failure on Word-IcRa. The
 sampler uses :func:`intrusions` to hold those letters' blocks back and push the intruders out
 first (see :class:`~rearrange_drake.core.planning.actions.PushSampler`).
+
+A letter's own block can be walled in too: one that sits in a hole (a cell of the letter's grid
+that is no slot, e.g. the counter of R) when the letter closes cannot get out, since the
+pusher does not fit between it and the placed blocks around it (Word-IcRa's long plan tails,
+``benchmarks/plan_length.md``). With ``holes`` :func:`intrusions` counts such blocks as
+intruders too, for letters whose slots lie on a grid of one block.
 """
 
 from __future__ import annotations
@@ -26,6 +32,21 @@ class Shape:
 
     members: np.ndarray
     box: tuple[float, float, float, float]
+    holes: np.ndarray  # (k, 2) centres of the grid cells in the box that are no slot; (0, 2) off the grid
+    half_cell: float  # half the grid's pitch (length units)
+
+
+def _holes(slots: np.ndarray, pitch: float) -> np.ndarray:
+    """Centres of the cells of the slots' bounding grid (pitch ``pitch``) that hold no slot;
+    none unless every slot lies on that grid (to 1% of the pitch)."""
+    index = (slots - slots.min(axis=0)) / pitch
+    cells = np.round(index)
+    if np.abs(index - cells).max() > 0.01:
+        return np.zeros((0, 2))
+    taken = {tuple(c) for c in cells.astype(int).tolist()}
+    nx, ny = (cells.max(axis=0).astype(int) + 1).tolist()
+    free = [(i, j) for i in range(nx) for j in range(ny) if (i, j) not in taken]
+    return slots.min(axis=0) + pitch * np.array(free, dtype=np.float64).reshape(-1, 2)
 
 
 def goal_shapes(task: Task) -> list[Shape]:
@@ -46,13 +67,15 @@ def goal_shapes(task: Task) -> list[Shape]:
             continue
         members = np.zeros(n, dtype=bool)
         members[ids] = True
-        out.append(Shape(members, (float(x0), float(x1), float(y0), float(y1))))
+        holes = _holes(g.slots[:, :2], 2.0 * half)
+        out.append(Shape(members, (float(x0), float(x1), float(y0), float(y1)), holes, half))
     return out
 
 
-def intrusions(state: np.ndarray, shapes: list[Shape]) -> tuple[np.ndarray, np.ndarray]:
+def intrusions(state: np.ndarray, shapes: list[Shape], *, holes: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(held, intruders), bool per block: the members of every shape whose box holds the
-    centre of a block that is not its member, and those blocks."""
+    centre of a block that is not its member (with ``holes``: or the centre of one of its own
+    blocks in one of its holes), and those blocks."""
     n = len(state)
     held = np.zeros(n, dtype=bool)
     intruders = np.zeros(n, dtype=bool)
@@ -60,6 +83,10 @@ def intrusions(state: np.ndarray, shapes: list[Shape]) -> tuple[np.ndarray, np.n
     for s in shapes:
         x0, x1, y0, y1 = s.box
         inside = (x > x0) & (x < x1) & (y > y0) & (y < y1) & ~s.members
+        if holes and len(s.holes):
+            m = np.flatnonzero(s.members)
+            d = np.abs(state[m, None, :2] - s.holes[None, :, :])  # (members, holes, 2)
+            inside[m[((d[..., 0] < s.half_cell) & (d[..., 1] < s.half_cell)).any(axis=1)]] = True
         if inside.any():
             intruders |= inside
             held |= s.members
