@@ -16,9 +16,8 @@ import json
 
 import numpy as np
 
-from rearrange_drake.bench.trial import check_override, planner_params
-from rearrange_drake.core.errors import InputError
-from rearrange_drake.core.files import load_yaml_text
+from rearrange_drake.bench.trial import planner_params
+from rearrange_drake.commands.bench import parse_setting
 from rearrange_drake.core.goals import Goals
 from rearrange_drake.core.planning.planner import Planner
 from rearrange_drake.core.problem_file import load_problem
@@ -49,21 +48,15 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("problem")
     p.add_argument("--seeds", default="0", help="comma-separated seeds (default 0)")
-    p.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
-                   help="planner setting, as for rearrange bench")
+    p.add_argument("--set", dest="settings", type=parse_setting, action="append", default=[],
+                   metavar="KEY=VALUE", help="planner setting, as for rearrange bench")
     p.add_argument("--json", help="write the records here")
     args = p.parse_args()
-    overrides = {}
-    for text in args.settings:
-        key, _, value = text.partition("=")
-        try:
-            value = load_yaml_text(value, "--set")
-            check_override(key.strip(), value)
-        except InputError as exc:
-            p.error(exc.message)
-        except ValueError as exc:
-            p.error(str(exc))
-        overrides[key.strip()] = value
+    overrides = dict(args.settings)
+    try:
+        planner_params(load_problem(args.problem).planner, overrides)
+    except ValueError as exc:
+        p.error(str(exc))
     records = []
     for seed in (int(s) for s in args.seeds.split(",")):
         r = gains(args.problem, seed, overrides)

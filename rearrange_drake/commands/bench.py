@@ -38,7 +38,9 @@ def _per_problem(text: str) -> dict[str, int]:
     return out
 
 
-def _setting(text: str) -> tuple[str, Any]:
+def parse_setting(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` of ``--set`` as (key, value), the value read as YAML (an argparse type;
+    :func:`~rearrange_drake.bench.trial.check_override` checks it)."""
     key, sep, value = text.partition("=")
     if not sep:
         raise argparse.ArgumentTypeError(f"must be KEY=VALUE, got {excerpt(text)}")
@@ -81,7 +83,7 @@ def register(subs) -> None:
                    help="stop each trial after N policy steps (for quick, deterministic runs)")
     p.add_argument("--engine", choices=tuple(ENGINES), default="quasistatic",
                    help="push simulator (default: quasistatic surrogate)")
-    p.add_argument("--set", dest="settings", type=_setting, action="append", default=[], metavar="KEY=VALUE",
+    p.add_argument("--set", dest="settings", type=parse_setting, action="append", default=[], metavar="KEY=VALUE",
                    help="override a planner parameter for every trial, e.g. local_search_steps=30")
     p.add_argument("--executor", choices=("local", "ray"), default="local",
                    help="local process pool (default) or Ray (pip install 'rearrange-drake[cluster]')")
