@@ -280,3 +280,21 @@ def _free_block_problem_with(**planner):
                        "tolerance": 0.5}],
             "planner": {"time_limit_s": 5, **planner}}
     return parse_problem(data)
+
+
+def _three_targets(region_capacity, max_iterations=20000):
+    problem = load_problem(str(SUITE / "singulate-3-targets.yaml"))
+    task = problem.make_task(6)
+    params = replace(problem.planner, region_capacity=region_capacity, shorten_time_s=0.0)
+    return Planner(task, params=params).plan(seed=6, time_limit_s=600, max_iterations=max_iterations)
+
+
+def test_balanced_regions_get_singulate_3_targets_out_of_its_full_corner():
+    # seed 6 stalled at 29/30 in the suite campaign: a block outside a corner region that its
+    # nearest blocks had filled; the file now sets balanced regions
+    assert load_problem(str(SUITE / "singulate-3-targets.yaml")).planner.region_capacity == "balanced"
+    assert load_problem(str(SUITE / "singulate-2-corners.yaml")).planner.region_capacity == "unlimited"
+    plain = _three_targets("unlimited")
+    balanced = _three_targets("balanced")
+    assert not plain.solved and plain.objects_at_goal == 29
+    assert balanced.solved and balanced.iterations < 20000

@@ -95,7 +95,11 @@ def singulate() -> dict[str, dict]:
         goals=[{"blocks": {"nearest_to": [x, 0]}, "type": "euclidean", "points": [[x, 0, 0]],
                 "weights": [1, 1, 0], "tolerance": 0.5} for x in (-12.0, 0.0, 12.0)]
         + [_rest_to_quadrants(6.0, corners)],
-        planner=_planner(90, random_distance=8))
+        # balanced regions: a block nearest to a corner region that already holds its share (7
+        # of the 27) heads for another corner instead of waiting outside a full one
+        # (benchmarks/generality.md: 10/10 against 6/10; singulate-2-corners, whose two regions
+        # are nearly full at their share, lost with it, so only this file sets it)
+        planner=_planner(90, random_distance=8, region_capacity="balanced"))
     out["singulate-2-corners"] = _base(
         "singulate-2-corners", "Singulate two blocks to opposite corners (pf 0.41); the rest into the other two quadrants",
         size=40, blocks=_grey(33), initial={"random": {"region": "inner"}},

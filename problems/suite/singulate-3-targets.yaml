@@ -60,3 +60,4 @@ planner:
   greedy_probability: 0.85
   rho0: 1.7
   time_limit_s: 90
+  region_capacity: balanced

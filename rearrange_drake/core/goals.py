@@ -23,6 +23,7 @@ the cost inside its rollout loop.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -397,3 +398,35 @@ class Goals:
     def is_terminal(self, states: np.ndarray) -> bool | np.ndarray:
         """TERMINAL: every constrained block at goal at once."""
         return self.num_at_goal(states) == self.num_constrained
+
+
+
+def balanced_task(task: Task) -> Task:
+    """``task`` with every goal group whose several slots each take any number of blocks
+    (``capacity: unlimited``) turned into a linear assignment over ceil(blocks / slots) copies
+    of each slot: no slot takes more than its share of the group's blocks. Its TERMINAL states
+    are TERMINAL for ``task`` too (each block within tolerance of some slot)."""
+    groups = []
+    for g in task.goals:
+        slots = np.asarray(g.slots, dtype=np.float64).reshape(-1, 3)
+        if g.unlimited and len(slots) > 1:
+            share = -(-len(g.block_ids) // len(slots))
+            g = replace(g, slots=np.repeat(slots, share, axis=0), unlimited=False)
+        groups.append(g)
+    return replace(task, goals=tuple(groups))
+
+
+class BalancedGoals(Goals):
+    """The planner's goals with ``region_capacity: balanced``: the cost and each block's status
+    and target are those of :func:`balanced_task` (what the search steers by: a block nearest
+    to a region already holding its share heads for another), while :meth:`num_at_goal` and
+    :meth:`is_terminal` are ``task``'s own (what counts as solved)."""
+
+    def __init__(self, task: Task):
+        super().__init__(balanced_task(task))
+        self.task = task
+        self.own = Goals(task)
+
+    def num_at_goal(self, states: np.ndarray) -> int | np.ndarray:
+        """Number of constrained blocks within tolerance of a goal of the task's own goals."""
+        return self.own.num_at_goal(states)

@@ -159,6 +159,12 @@ class PlannerParams:
     # decrease, the paper's policy); Word-IcRa's plans lost 40% of their pushes with 1 mm
     # (benchmarks/plan_length.md)
     greedy_min_gain: float = 0.0
+    # goals whose several points each take any number of blocks (``capacity: unlimited``):
+    # "unlimited" (each block heads for its nearest point, the paper's cost) or "balanced" (the
+    # search's cost caps each point at ceil(blocks / points) of the group's blocks, so that no
+    # region fills past its share while a block nearest to it has nowhere to go; TERMINAL is
+    # still the problem's own goal, which every balanced TERMINAL meets; benchmarks/generality.md)
+    region_capacity: str = "unlimited"
 
 
 _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
@@ -166,6 +172,7 @@ INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_ca
 """The :class:`PlannerParams` fields that are integers (the other numbers are floats)."""
 PUSH_OBSTACLES = ("none", "free", "all")
 PUSH_OFFSETS = ("full", "centre")
+REGION_CAPACITIES = ("unlimited", "balanced")
 BOOL_PLANNER_FIELDS = ("clear_shapes", "clear_holes")
 """The :class:`PlannerParams` fields that are true or false."""
 MAX_GREEDY_CANDIDATES = 256
@@ -177,7 +184,7 @@ def check_planner_value(key: str, value: Any) -> None:
     if key not in _PLANNER_FIELDS:
         raise ValueError(f"is not a planner parameter (one of {', '.join(_PLANNER_FIELDS)})")
     choices = {"velocity_set": VELOCITY_SETS, "block_region": BLOCK_REGIONS, "push_obstacles": PUSH_OBSTACLES,
-               "push_offsets": PUSH_OFFSETS}.get(key)
+               "push_offsets": PUSH_OFFSETS, "region_capacity": REGION_CAPACITIES}.get(key)
     if choices is not None:
         if value not in choices:
             raise ValueError(f"must be one of {', '.join(choices)}, got {excerpt(value)}")

@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import ProblemError
+from ..goals import BalancedGoals
 from ..problem import PlannerParams, Task
 from ..surrogate.base import PushEngine
 from ..surrogate.registry import make_engine
@@ -42,7 +43,10 @@ past its time limit (about 10 ms of surrogate time per 20,000 substeps and movin
 
 @dataclass
 class PlanResult:
-    """A plan and how it was found. Lengths in the problem's units, times in seconds."""
+    """A plan and how it was found. Lengths in the problem's units, times in seconds.
+
+    ``cost`` and ``objects_at_goal`` are the task's own for ``final_state``; the steps' and the
+    trace's costs are the search's (the same but with ``region_capacity: balanced``)."""
 
     algorithm: str
     engine: str
@@ -71,7 +75,9 @@ class Planner:
     """Plans pushes for one task with ILS (``ils``) or the plain epsilon-greedy policy
     (``egreedy``) on a push engine (``quasistatic`` surrogate, or ``box2d``).
 
-    ``params`` overrides the problem's planner parameters. ``pusher_bounds`` (xmin, xmax,
+    ``params`` overrides the problem's planner parameters; with ``region_capacity: balanced``
+    the engine's goals become :class:`~rearrange_drake.core.goals.BalancedGoals` (an engine
+    passed in included). ``pusher_bounds`` (xmin, xmax,
     ymin, ymax; default the workspace) is where the pusher may go, e.g. the part of a real
     table beyond the workspace that the arm reaches; ``block_margin`` (length units) shrinks
     the region pushed blocks must stay in (a margin against model error in a closed loop).
@@ -92,6 +98,8 @@ class Planner:
         self.params = params or task.problem.planner
         self.engine = (engine if isinstance(engine, PushEngine)
                        else make_engine(engine, task, block_region=self.params.block_region))
+        if self.params.region_capacity == "balanced":  # the search steers by balanced regions
+            self.engine.goals = BalancedGoals(task)
         self.sampler = PushSampler(task.problem, velocity_set_name=self.params.velocity_set,
                                    clearance=self.params.prepush_clearance, obstacles=self.params.push_obstacles,
                                    offsets=self.params.push_offsets,
@@ -222,9 +230,10 @@ class Planner:
             before = len(out.steps)
             if shorter and shorter[-1].state is not None:  # (None: a plan prune could not re-simulate)
                 steps, final, cost = shorter, shorter[-1].state, shorter[-1].cost
+        own = getattr(goals, "own", goals)  # the task's own cost (a balanced search steers by another)
         return PlanResult(
             algorithm=self.algorithm, engine=self.engine.name, seed=seed, solved=out.solved,
-            initial_state=x0, final_state=final, cost=float(cost),
+            initial_state=x0, final_state=final, cost=float(cost if own is goals else own.cost(final)),
             objects_at_goal=int(goals.num_at_goal(final)), num_objects=goals.num_constrained,
             steps=steps, planning_time_s=elapsed, compile_time_s=compile_s, iterations=out.iterations,
             rollouts=self.engine.rollouts - rollouts0, trace=out.trace, shortening_time_s=shorten_s,
