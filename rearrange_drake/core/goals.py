@@ -400,7 +400,6 @@ class Goals:
         return self.num_at_goal(states) == self.num_constrained
 
 
-
 def balanced_task(task: Task) -> Task:
     """``task`` with every goal group whose several slots each take any number of blocks
     (``capacity: unlimited``) turned into a linear assignment over ceil(blocks / slots) copies
