@@ -37,11 +37,21 @@ FLANGE_OFFSET_M = 0.045
 POSITION_LIMITS_RAD = tuple(math.radians(d) for d in (170, 120, 170, 120, 170, 120, 175))
 VELOCITY_LIMITS_RAD_PER_S = tuple(math.radians(d) for d in (85, 85, 100, 75, 130, 135, 135))
 """1.48, 1.48, 1.75, 1.31, 2.27, 2.36, 2.36 rad/s (KUKA's iiwa 14 R820 data sheet)."""
-ACCELERATION_LIMITS_RAD_PER_S2 = (6.0, 6.0, 7.5, 5.0, 10.0, 10.0, 10.0)
-"""Joint accelerations the push planner's transits stay within (rad/s^2). KUKA publishes no
-acceleration limits; these are moderate choices: each joint reaches its rated velocity in
-about 0.25 s (0.23-0.26 s); gravity plus every joint at its limit at once needs at most 40 %
-of the effort limits in the workspace postures checked (home, reaching near and far)."""
+ACCELERATION_LIMITS_RAD_PER_S2 = (8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72)
+"""The iiwa 14's joint acceleration limits (rad/s^2) as Drake's own iiwa model states them
+(``manipulation/models/iiwa_description/README.md``: KUKA publishes none; the averages measured
+on a real iiwa 14 in C. Larsen's 2019 thesis, Chalmers, Table 4). The push planner's transits
+stay within ``PushControllerParams.joint_accel_fraction`` (0.9) of them, as within 0.9 of the
+velocity limits: each joint then reaches 0.9 of its rated velocity in 0.12-0.20 s. Gravity
+plus every joint at 0.9 of its limit at once, in every sign combination, needs at most 37 % of
+the effort limits in the postures checked (home and five reachable points over the table);
+the earlier limits (6, 6, 7.5, 5, 10, 10, 10, used in full) needed 32 %."""
+VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2 = (6.0, 6.0, 7.5, 5.0, 10.0, 10.0, 10.0)
+"""The joint accelerations descents and lifts stay within (rad/s^2; the transits' limits before
+they became the measured ones above). Lower than the transits': the landing detector reads a
+fence height lag of more than 5 mm during the descent as a landing, and with the measured
+limits the faster descents of a PD-tracked arm lagged that much with nothing under the fence
+(``tests/test_push_controller.py``; ``benchmarks/push_cycle.md``)."""
 EFFORT_LIMITS_NM = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)
 LINK_MASSES_KG = (5.0, 5.76, 6.35, 3.5, 3.5, 3.5, 1.8, 1.2)
 LINK_COM_Z_M = (0.07, 0.13, 0.07, 0.13, 0.07, 0.12, 0.006, 0.015)

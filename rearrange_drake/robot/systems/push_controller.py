@@ -95,9 +95,10 @@ class PushControllerParams:
     floor on their duration), ``descent_speed_m_per_s`` (descend), ``lift_speed_m_per_s``
     (lift), ``accel_m_per_s2`` (the push's trapezoidal profile), ``vertical_accel_m_per_s2``
     (descend's and lift's, which are also slowed where needed to keep the joints within the
-    transits' joint limits). Transits are timed in
+    transits' velocity limits and
+    :data:`~rearrange_drake.robot.arm_model.VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2`). Transits are timed in
     joint space within ``joint_speed_fraction`` of the arm's joint velocity limits (0.9 x
-    1.31-2.36 rad/s) and ``joint_accel_fraction`` of its acceleration limits (5-10 rad/s^2,
+    1.31-2.36 rad/s) and ``joint_accel_fraction`` (0.9) of its acceleration limits (8.6-15.7 rad/s^2,
     :data:`~rearrange_drake.robot.arm_model.ACCELERATION_LIMITS_RAD_PER_S2`); a transit may dip
     at most ``transit_dip_m`` below the safe height. Heights, of the fence's bottom edge
     above the table (z=0): ``push_height_m``, ``safe_height_m`` (default 0.035 m: 25.4 mm
@@ -124,7 +125,7 @@ class PushControllerParams:
     home_positions_rad: tuple = tuple(am.DEFAULT_HOME_POSITIONS_RAD)
     return_home: bool = False
     joint_speed_fraction: float = 0.9
-    joint_accel_fraction: float = 1.0
+    joint_accel_fraction: float = 0.9
     transit_dip_m: float = 0.005
     accel_m_per_s2: float = 1.5
     knot_spacing_m: float = 0.005

@@ -365,7 +365,8 @@ class PushMotionPlanner:
         every ``knot_spacing_m`` (each seeded by the previous, the first by ``q_start``),
         timed by :func:`TrapezoidalTimes` (``accel_m_per_s2``, default the params', cruise
         ``speed_m_per_s``). ``joint_limited``: slowed down uniformly, if needed, so that the
-        knots' joint speeds and accelerations stay within the transits' joint limits (near
+        knots' joint speeds stay within the transits' limits and their accelerations within
+        :data:`~rearrange_drake.robot.arm_model.VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2` (near
         full reach a small tip motion needs a large elbow motion)."""
         L = float(np.linalg.norm(np.asarray(p1) - np.asarray(p0)))
         if L < 1e-9:  # nothing to travel (a zero-length push, a lift from the safe height):
@@ -391,7 +392,7 @@ class PushMotionPlanner:
             p = self.params
             ts = ts * JointRateScale(np.concatenate([[0.0], ts]), np.vstack([q_start, qs]),
                                      p.joint_speed_fraction * self.velocity_limits_rad_per_s,
-                                     p.joint_accel_fraction * self.accel_limits_rad_per_s2)
+                                     np.asarray(am.VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2, float))
         return ts, qs
 
     # ------------------------------------------------------------------ plans
