@@ -38,11 +38,11 @@ POSITION_LIMITS_RAD = tuple(math.radians(d) for d in (170, 120, 170, 120, 170, 1
 VELOCITY_LIMITS_RAD_PER_S = tuple(math.radians(d) for d in (85, 85, 100, 75, 130, 135, 135))
 """1.48, 1.48, 1.75, 1.31, 2.27, 2.36, 2.36 rad/s (KUKA's iiwa 14 R820 data sheet)."""
 ACCELERATION_LIMITS_RAD_PER_S2 = (8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72)
-"""The iiwa 14's joint acceleration limits (rad/s^2) as Drake's own iiwa model states them
-(``manipulation/models/iiwa_description/README.md``: KUKA publishes none; the averages measured
-on a real iiwa 14 in C. Larsen's 2019 thesis, Chalmers, Table 4). The push planner's transits
-stay within ``PushControllerParams.joint_accel_fraction`` (0.9) of them, as within 0.9 of the
-velocity limits: each joint then reaches 0.9 of its rated velocity in 0.12-0.20 s. Gravity
+"""The iiwa's joint acceleration limits (rad/s^2) as Drake's own iiwa model states them
+(``manipulation/models/iiwa_description/README.md`` in Drake: the averages of the experimental
+results in C. Larsen's 2019 Chalmers thesis, Table 4, that it cites; KUKA publishes none).
+The push planner's transits stay within ``PushControllerParams.joint_accel_fraction`` (0.9)
+of them, as within 0.9 of the velocity limits: each joint then reaches 0.9 of its rated velocity in 0.12-0.20 s. Gravity
 plus every joint at 0.9 of its limit at once, in every sign combination, needs at most 37 % of
 the effort limits in the postures checked (home and five reachable points over the table);
 the earlier limits (6, 6, 7.5, 5, 10, 10, 10, used in full) needed 32 %."""
