@@ -42,10 +42,11 @@ ACCELERATION_LIMITS_RAD_PER_S2 = (8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72)
 (``manipulation/models/iiwa_description/README.md`` in Drake: the averages of the experimental
 results in C. Larsen's 2019 Chalmers thesis, Table 4, that it cites; KUKA publishes none).
 The push planner's transits stay within ``PushControllerParams.joint_accel_fraction`` (0.9)
-of them, as within 0.9 of the velocity limits: each joint then reaches 0.9 of its rated velocity in 0.12-0.20 s. Gravity
-plus every joint at 0.9 of its limit at once, in every sign combination, needs at most 37 % of
-the effort limits in the postures checked (home and five reachable points over the table);
-the earlier limits (6, 6, 7.5, 5, 10, 10, 10, used in full) needed 32 %."""
+of them, as within 0.9 of the velocity limits: each joint then reaches 0.9 of its rated
+velocity in 0.12-0.20 s. Gravity plus every joint at 0.9 of its limit at once, in every sign
+combination, needs at most 37 % of the effort limits in the postures checked (home and five
+reachable points over the table); the earlier limits (6, 6, 7.5, 5, 10, 10, 10, used in full)
+needed 32 %."""
 VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2 = (6.0, 6.0, 7.5, 5.0, 10.0, 10.0, 10.0)
 """The joint accelerations descents and lifts stay within (rad/s^2; the transits' limits before
 they became the measured ones above). Lower than the transits': the landing detector reads a
