@@ -216,3 +216,25 @@ def test_a_push_that_would_end_on_a_joint_limit_takes_the_other_face(monkeypatch
         mp.plan_push(0.0, stuck, (0.124886, 0.044879), (-1.0, 0.0), 0.05)  # push 22 as logged
     monkeypatch.setattr(push_motion, "JOINT_LIMIT_MARGIN_RAD", 0.1)
     mp.plan_push(0.0, q_end, (0.124886, 0.044879), (-1.0, 0.0), 0.05)  # from where the margin left it: fine
+
+
+def test_the_transits_acceleration_limits_leave_most_of_the_effort_limits(planner):
+    """Gravity plus every joint at joint_accel_fraction of its acceleration limit at once, in
+    every sign combination, needs under 40 % of the effort limits at home and at reachable
+    pre-push postures over the table (arm_model's docstring: 37 % at most)."""
+    import itertools
+
+    plant = MakeArmControllerPlant()
+    ctx = plant.CreateDefaultContext()
+    home = np.asarray(am.DEFAULT_HOME_POSITIONS_RAD)
+    postures = [home] + [planner.solve_ik(np.array([x, y, 0.02]), 0.0, home, "posture")
+                         for x, y in ((-0.4, -0.32), (0.0, 0.0), (0.4, -0.32))]
+    accel = planner.params.joint_accel_fraction * ALIM
+    signs = np.array(list(itertools.product((-1.0, 1.0), repeat=7)))
+    worst = 0.0
+    for q in postures:
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, np.zeros(7))
+        tau = (plant.CalcMassMatrix(ctx) @ (signs * accel).T).T - plant.CalcGravityGeneralizedForces(ctx)
+        worst = max(worst, float(np.max(np.abs(tau) / np.asarray(am.EFFORT_LIMITS_NM))))
+    assert 0.2 < worst < 0.4

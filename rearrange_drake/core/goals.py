@@ -423,7 +423,6 @@ class BalancedGoals(Goals):
 
     def __init__(self, task: Task):
         super().__init__(balanced_task(task))
-        self.task = task
         self.own = Goals(task)
 
     def num_at_goal(self, states: np.ndarray) -> int | np.ndarray:

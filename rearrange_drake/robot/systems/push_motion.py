@@ -290,6 +290,7 @@ class PushMotionPlanner:
         self.position_limits_rad = (np.asarray(controller_plant.GetPositionLowerLimits(), float),
                                     np.asarray(controller_plant.GetPositionUpperLimits(), float))
         self.accel_limits_rad_per_s2 = np.asarray(am.ACCELERATION_LIMITS_RAD_PER_S2, float)
+        self.vertical_accel_limits_rad_per_s2 = np.asarray(am.VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2, float)
         self.home_positions_rad = np.asarray(params.home_positions_rad, float)
 
     # ------------------------------------------------------------------ kinematics
@@ -392,7 +393,7 @@ class PushMotionPlanner:
             p = self.params
             ts = ts * JointRateScale(np.concatenate([[0.0], ts]), np.vstack([q_start, qs]),
                                      p.joint_speed_fraction * self.velocity_limits_rad_per_s,
-                                     np.asarray(am.VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2, float))
+                                     self.vertical_accel_limits_rad_per_s2)
         return ts, qs
 
     # ------------------------------------------------------------------ plans
