@@ -165,6 +165,19 @@ def test_fence_on_block_gives_up_after_three_retries(contact):
     assert np.allclose(q, am.DEFAULT_HOME_POSITIONS_RAD, atol=1e-6)
 
 
+def test_a_descent_that_lags_its_command_is_no_landing():
+    """With nothing under the fence, the PD-tracked descent lags its command by about 4-6 mm;
+    with the landing threshold at 3 mm and no contact results, only the height tracking error
+    can tell, and the fence is still coming down, so the push is done without a back-off (a
+    detector reading the lag alone would abort it after three)."""
+    params = PushControllerParams(table_xy_bounds_m=TABLE, landing_threshold_m=0.003)
+    diagram, sim, plant, bodies = build([(0.0, 0.05)], contact=False, params=params)
+    start_y = 0.05 - SIDE / 2 - am.DEFAULT_FENCE_THICKNESS_M / 2 - 0.010
+    st = execute(diagram, sim, PushCommand(id=1, start_xy_m=(0.0, start_y), direction=(0.0, 1.0), distance_m=0.03))
+    assert (st.mode, st.fault, st.retries, st.pushes_done) == ("done", "", 0, 1)
+    assert poses(plant, sim, bodies)[0, 1] == pytest.approx(0.05 + 0.02, abs=0.003)
+
+
 def test_ports_and_no_direct_feedthrough():
     """Plain port names; the commanded position depends on the state and time only."""
     ctrl = PushController(MakeArmControllerPlant())

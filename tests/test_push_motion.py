@@ -82,7 +82,7 @@ def test_default_cycle_goes_straight_to_the_next_push_within_the_limits(planner)
     """Two pushes in a row with the defaults: no home phase, the second push's approach starts
     where the first one's lift ended, the descent starts at the 35 mm safe height, and the
     commanded joint trajectory of each approach stays within 0.9 x the velocity and the
-    acceleration limits, and each descent and lift within the lower vertical acceleration limits."""
+    acceleration limits, and so does each descent and lift."""
     p = planner.params
     assert p.return_home is False and p.safe_height_m == pytest.approx(0.035)
     q = np.asarray(p.home_positions_rad)
@@ -97,13 +97,13 @@ def test_default_cycle_goes_straight_to_the_next_push_within_the_limits(planner)
         v, a = _segment_rates(ts, qs)
         assert np.all(np.abs(v) <= p.joint_speed_fraction * VLIM * (1 + 1e-6))
         assert np.all(np.abs(a) <= p.joint_accel_fraction * ALIM * (1 + 1e-6))
-        for vertical in ("descend", "lift"):  # the earlier, lower limits (the landing detector's lag)
+        for vertical in ("descend", "lift"):
             t0, t1 = traj.phase_interval(vertical)
             ts = np.asarray(traj.positions.get_segment_times())
             ts = ts[(ts >= t0 - 1e-12) & (ts <= t1 + 1e-12)]
             v, a = _segment_rates(ts, np.array([traj.value(t) for t in ts]))
             assert np.all(np.abs(v) <= p.joint_speed_fraction * VLIM * (1 + 1e-6))
-            assert np.all(np.abs(a) <= np.asarray(am.VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2) * (1 + 1e-6))
+            assert np.all(np.abs(a) <= p.joint_accel_fraction * ALIM * (1 + 1e-6))
         d0, _ = traj.phase_interval("descend")
         assert planner.tip_pose(traj.value(d0)).translation()[2] == pytest.approx(0.035, abs=1e-4)
     np.testing.assert_array_equal(second.value(second.start_time_s), first.end_positions_rad)

@@ -19,10 +19,13 @@ Faults are handled and reported in :class:`PushStatus` (mode ``aborted``, ``faul
   end of the push leaves the table rectangle: rejected before any motion.
 - ``unreachable``: IK finds no joint positions for a waypoint: aborted before any motion.
 - ``fence_on_block``: during the descent or the dwell after it the fence stops on something
-  (measured fence height above the commanded one by more than ``landing_threshold_m``, or,
+  (measured fence height above the commanded one by more than ``landing_threshold_m`` while
+  it descends slower than ``landing_speed_m_per_s``: a fence that lags behind its command
+  but still comes down has not landed; or,
   when the ``contact_results`` input is connected and ``fence_geometry_ids`` are given, a
-  fence contact whose force is mostly vertical, like the paper's linear potentiometer; side
-  contacts with a neighbouring block do not count): lift, back off ``back_off_m`` (3 mm)
+  fence contact above the push height whose force is mostly vertical, like the paper's linear
+  potentiometer; side contacts with a neighbouring block, and the table under a fence that
+  overshoots its descent, do not count): lift, back off ``back_off_m`` (3 mm)
   against the push direction keeping the push's end point, and retry, at most
   ``max_retries`` (3) times; then lift, go home (``return_home``) and abort.
 
@@ -95,8 +98,7 @@ class PushControllerParams:
     floor on their duration), ``descent_speed_m_per_s`` (descend), ``lift_speed_m_per_s``
     (lift), ``accel_m_per_s2`` (the push's trapezoidal profile), ``vertical_accel_m_per_s2``
     (descend's and lift's, which are also slowed where needed to keep the joints within the
-    transits' velocity limits and
-    :data:`~rearrange_drake.robot.arm_model.VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2`). Transits are timed in
+    transits' velocity and acceleration limits). Transits are timed in
     joint space within ``joint_speed_fraction`` of the arm's joint velocity limits (0.9 x
     1.31-2.36 rad/s) and ``joint_accel_fraction`` (0.9) of its acceleration limits (8.6-15.7 rad/s^2,
     :data:`~rearrange_drake.robot.arm_model.ACCELERATION_LIMITS_RAD_PER_S2`); a transit may dip
@@ -108,7 +110,9 @@ class PushControllerParams:
     shows); ``settle_s``: stop after the push, before lifting; ``return_home``: end each push
     at ``home_positions_rad`` (default False: the next push's approach starts where the lift
     ended). Landing on a block: detected from a tracking error above
-    ``landing_threshold_m`` or a vertical fence force above ``landing_force_n``; handled by
+    ``landing_threshold_m`` while the measured fence descends slower than
+    ``landing_speed_m_per_s`` (measured over one control period), or a vertical fence force
+    above ``landing_force_n``; handled by
     at most ``max_retries`` back-offs of ``back_off_m``. ``control_period_s``: update period.
     """
 
@@ -134,6 +138,7 @@ class PushControllerParams:
     back_off_m: float = 0.003
     max_retries: int = 3
     landing_threshold_m: float = 0.005
+    landing_speed_m_per_s: float = 0.02
     landing_force_n: float = 0.5
     control_period_s: float = 0.005
 
@@ -181,6 +186,7 @@ class _State:
     final_mode: str = "done"
     final_fault: str = ""
     final_detail: str = ""
+    fence_z: tuple = ()  # (time s, measured fence height m) at the last update of a descent or dwell
 
 
 class PushController(LeafSystem):
@@ -284,8 +290,10 @@ class PushController(LeafSystem):
             return self._start(s, t, cmd)
         traj = s.traj
         phase = traj.phase(t)
-        if phase in ("descend", "dwell") and s.final_mode == "done" and self._landed(context, s, t):
-            return self._retry(s, t)
+        if phase in ("descend", "dwell") and s.final_mode == "done":
+            landed, s = self._landed(context, s, t)
+            if landed:
+                return self._retry(replace(s, fence_z=()), t)
         if t >= traj.end_time_s:
             if s.final_mode == "done":
                 st = replace(s.status, mode="done", fault="", detail="",
@@ -301,7 +309,7 @@ class PushController(LeafSystem):
         n = float(np.hypot(*d))
         base = replace(s, status=replace(s.status, mode="busy", last_push_id=int(cmd.id), fault="",
                                          detail="", retries=0),
-                       command=cmd, attempt=0, final_mode="done", final_fault="", final_detail="")
+                       command=cmd, attempt=0, final_mode="done", final_fault="", final_detail="", fence_z=())
         if not (n > 1e-9 and math.isfinite(cmd.distance_m) and cmd.distance_m >= 0):
             return self._abort(base, t, "invalid_command", "zero direction or a negative/non-finite distance")
         d = d / n
@@ -314,30 +322,46 @@ class PushController(LeafSystem):
             return self._abort(base, t, e.fault, e.detail)
         return replace(base, traj=traj, start_xy_m=tuple(start), distance_m=float(cmd.distance_m))
 
-    def _landed(self, context, s: _State, t: float) -> bool:
-        """The fence is held up during the descent: a mostly vertical fence contact (if
-        contact results and fence ids are known) or the height tracking error."""
+    def _landed(self, context, s: _State, t: float) -> tuple[bool, _State]:
+        """Whether the fence is held up during the descent: a mostly vertical fence contact higher
+        than ``landing_threshold_m`` above the push height (if contact results and fence ids are
+        known: the table under an overshooting fence is no landing), or a height tracking error above
+        ``landing_threshold_m`` while the fence descends slower than ``landing_speed_m_per_s``
+        since the last update (a fast descent lags its command by more than the threshold with
+        nothing under the fence; the speed is taken from the last measurement that differed, and
+        a height repeated for less than 2.5 control periods, which may be a stale measurement,
+        decides nothing). Returns it and the state with this update's fence height."""
         if self._fence_ids and self._contact_port.HasValue(context):
+            above_table = self.params.push_height_m + self.params.landing_threshold_m
             cr = self._contact_port.Eval(context)
             for i in range(cr.num_hydroelastic_contacts()):
                 info = cr.hydroelastic_contact_info(i)
                 surf = info.contact_surface()
-                if surf.id_M() in self._fence_ids or surf.id_N() in self._fence_ids:
+                if ((surf.id_M() in self._fence_ids or surf.id_N() in self._fence_ids)
+                        and surf.centroid()[2] > above_table):
                     f = info.F_Ac_W().translational()
                     if abs(f[2]) > max(self.params.landing_force_n, float(np.hypot(f[0], f[1]))):
-                        return True
+                        return True, s
             for i in range(cr.num_point_pair_contacts()):
                 info = cr.point_pair_contact_info(i)
                 pp = info.point_pair()
-                if pp.id_A in self._fence_ids or pp.id_B in self._fence_ids:
+                if (pp.id_A in self._fence_ids or pp.id_B in self._fence_ids) and info.contact_point()[2] > above_table:
                     f = info.contact_force()
                     if abs(f[2]) > max(self.params.landing_force_n, float(np.hypot(f[0], f[1]))):
-                        return True
+                        return True, s
         if not self._q_port.HasValue(context):
-            return False
-        z_meas = self.tip_pose(self._measured_q(context)).translation()[2]
-        z_cmd = self.tip_pose(s.traj.value(t)).translation()[2]
-        return z_meas - z_cmd > self.params.landing_threshold_m
+            return False, s
+        z_meas = float(self.tip_pose(self._measured_q(context)).translation()[2])
+        z_cmd = float(self.tip_pose(s.traj.value(t)).translation()[2])
+        previous = s.fence_z
+        if not previous or z_meas != previous[1]:  # a repeated measurement keeps the older sample
+            s = replace(s, fence_z=(t, z_meas))
+        if z_meas - z_cmd <= self.params.landing_threshold_m or not previous or t <= previous[0]:
+            return False, s
+        if z_meas == previous[1] and t - previous[0] < 2.5 * self.params.control_period_s:
+            return False, s  # one repeat may be a stale measurement; a stop repeats longer
+        descent_speed = (previous[1] - z_meas) / (t - previous[0])
+        return descent_speed < self.params.landing_speed_m_per_s, s
 
     def _retry(self, s: _State, t: float) -> _State:
         """After a landing: back off and push again, or, after ``max_retries`` back-offs or if

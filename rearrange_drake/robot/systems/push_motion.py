@@ -290,7 +290,6 @@ class PushMotionPlanner:
         self.position_limits_rad = (np.asarray(controller_plant.GetPositionLowerLimits(), float),
                                     np.asarray(controller_plant.GetPositionUpperLimits(), float))
         self.accel_limits_rad_per_s2 = np.asarray(am.ACCELERATION_LIMITS_RAD_PER_S2, float)
-        self.vertical_accel_limits_rad_per_s2 = np.asarray(am.VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2, float)
         self.home_positions_rad = np.asarray(params.home_positions_rad, float)
 
     # ------------------------------------------------------------------ kinematics
@@ -366,9 +365,8 @@ class PushMotionPlanner:
         every ``knot_spacing_m`` (each seeded by the previous, the first by ``q_start``),
         timed by :func:`TrapezoidalTimes` (``accel_m_per_s2``, default the params', cruise
         ``speed_m_per_s``). ``joint_limited``: slowed down uniformly, if needed, so that the
-        knots' joint speeds stay within the transits' limits and their accelerations within
-        :data:`~rearrange_drake.robot.arm_model.VERTICAL_ACCELERATION_LIMITS_RAD_PER_S2` (near
-        full reach a small tip motion needs a large elbow motion)."""
+        knots' joint speeds and accelerations stay within the transits' limits (near full reach a
+        small tip motion needs a large elbow motion)."""
         L = float(np.linalg.norm(np.asarray(p1) - np.asarray(p0)))
         if L < 1e-9:  # nothing to travel (a zero-length push, a lift from the safe height):
             # one knot at the start posture, which is already at p0 = p1
@@ -393,7 +391,7 @@ class PushMotionPlanner:
             p = self.params
             ts = ts * JointRateScale(np.concatenate([[0.0], ts]), np.vstack([q_start, qs]),
                                      p.joint_speed_fraction * self.velocity_limits_rad_per_s,
-                                     self.vertical_accel_limits_rad_per_s2)
+                                     p.joint_accel_fraction * self.accel_limits_rad_per_s2)
         return ts, qs
 
     # ------------------------------------------------------------------ plans
