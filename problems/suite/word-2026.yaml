@@ -105,3 +105,5 @@ planner:
   greedy_probability: 0.9999
   rho0: 1.7
   time_limit_s: 120
+  kick_after_steps: 2000
+  kick_move: mixed

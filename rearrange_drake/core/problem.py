@@ -144,6 +144,12 @@ class PlannerParams:
     # costs) and go on from there; a branch that stalls this long without beating the best is
     # dropped and the best is perturbed again (0: never, the paper's ILS)
     kick_after_steps: int = 0
+    # what a kick appends: "random" (the more random local search above), "extract" (one push of
+    # a block not at goal out over two of its sides, face centred, in the direction of the
+    # velocity set that disturbs the rest least: a flat face turns a turned block flush, and out
+    # of its neighbours' way the search brings it back; search.extraction_push), or "mixed"
+    # (the two in turn, extraction first)
+    kick_move: str = "random"
     # where the pusher's face may meet the block it targets: "full" (any lateral offset at which
     # the pusher hits the block, the paper's sampler) or "centre" (only offsets at which the
     # pusher's face spans the block's centre line, less the hit margin: two-point stable fence
@@ -173,6 +179,8 @@ INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_ca
 PUSH_OBSTACLES = ("none", "free", "all")
 PUSH_OFFSETS = ("full", "centre")
 REGION_CAPACITIES = ("unlimited", "balanced")
+KICK_MOVES = ("random", "extract", "mixed")
+"""The values of :attr:`PlannerParams.kick_move`."""
 BOOL_PLANNER_FIELDS = ("clear_shapes", "clear_holes")
 """The :class:`PlannerParams` fields that are true or false."""
 MAX_GREEDY_CANDIDATES = 256
@@ -184,7 +192,8 @@ def check_planner_value(key: str, value: Any) -> None:
     if key not in _PLANNER_FIELDS:
         raise ValueError(f"is not a planner parameter (one of {', '.join(_PLANNER_FIELDS)})")
     choices = {"velocity_set": VELOCITY_SETS, "block_region": BLOCK_REGIONS, "push_obstacles": PUSH_OBSTACLES,
-               "push_offsets": PUSH_OFFSETS, "region_capacity": REGION_CAPACITIES}.get(key)
+               "push_offsets": PUSH_OFFSETS, "region_capacity": REGION_CAPACITIES,
+               "kick_move": KICK_MOVES}.get(key)
     if choices is not None:
         if value not in choices:
             raise ValueError(f"must be one of {', '.join(choices)}, got {excerpt(value)}")

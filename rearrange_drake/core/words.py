@@ -35,7 +35,11 @@ DEFAULT_PALETTE = ("blue", "yellow", "red", "green", "orange", "purple", "pink",
 # Real-world set-up of the paper (section VI-C/D), in mm.
 REAL_PUSHER = {"shape": "fence", "length": 19.05, "thickness": 6.0}
 WORD_PLANNER = {"velocity_set": "nesw", "greedy_distance": 100.0, "random_distance": 25.0,
-                "greedy_probability": 0.9999, "rho0": 1.7, "time_limit_s": 120.0}
+                "greedy_probability": 0.9999, "rho0": 1.7, "time_limit_s": 120.0,
+                # not the paper's: after 2000 policy steps without progress, kick, alternately by
+                # pushing a stuck block out of its letter and by a more random local search
+                # (the suite's words, 13/30 -> 24/30 at 120 s; benchmarks/generality.md)
+                "kick_after_steps": 2000, "kick_move": "mixed"}
 
 
 

@@ -155,6 +155,28 @@ class PushSampler:
                             float(distance), False, i)
         return None
 
+    def sample_extractions(self, state: np.ndarray, at_goal: np.ndarray, rng: np.random.Generator, *,
+                           sides: float) -> list[Push]:
+        """Pushes that take one block not at goal (picked at random) out of where it sits: one
+        per direction of the velocity set (eight random ones for V_com) that has a pre-push
+        pose, the pusher's face centred on the block, over ``sides`` times its longer side,
+        marked random (executed in full, carrying whatever is ahead). A flat face that meets a
+        turned block also turns it flush. Empty if every block is at goal, or the block picked
+        has no pre-push pose in any direction."""
+        candidates = np.flatnonzero(~at_goal)
+        if len(candidates) == 0:
+            return []
+        i = int(candidates[rng.integers(len(candidates))])
+        dirs = (self.velocities if self.velocities is not None
+                else np.array([[math.cos(a), math.sin(a)] for a in rng.uniform(-math.pi, math.pi, 8)]))
+        out = []
+        for v in dirs:
+            start = self._prepush(state, i, v, rng, centred=True)
+            if start is not None:
+                out.append(Push((start[0], start[1], math.atan2(v[1], v[0])), (float(v[0]), float(v[1])),
+                                float(sides * self.sizes[i].max()), False, i))
+        return out
+
     def obstructing(self, state: np.ndarray, movers: np.ndarray, target: np.ndarray, pool: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
         """The blocks of ``pool`` in the way of ``movers`` (those a mover would touch moving
@@ -199,11 +221,12 @@ class PushSampler:
                 vs = plus
         return vs[rng.integers(len(vs))]
 
-    def _prepush(self, state, i, v, rng):
-        """Pusher centre behind block i for direction v, or None."""
+    def _prepush(self, state, i, v, rng, *, centred: bool = False):
+        """Pusher centre behind block i for direction v (``centred``: on the block's centre
+        line), or None."""
         lx, ly = -v[1], v[0]
         along, lat, ea, el = self._project(state, v)
-        if self.velocities is None:
+        if self.velocities is None or centred:
             u = lat[i]  # V_com: the push line passes through the object centre
         else:
             reach = max(self.phl - self.hit_margin, 0.0) if self.centred else el[i] + self.phl - self.hit_margin

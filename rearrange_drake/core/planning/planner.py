@@ -131,6 +131,7 @@ class Planner:
                                          max_iterations=max_iterations, progress=progress,
                                          keep_states=keep_states, warm_start=warm_start,
                                          kick_after_steps=self.params.kick_after_steps,
+                                         kick_move=self.params.kick_move,
                                          greedy_head_steps=greedy_head_steps, clock=self.clock)
         return epsilon_greedy(policy, x0, rng, greedy_probability=self.params.greedy_probability,
                               time_limit_s=time_limit_s, max_iterations=max_iterations, progress=progress,

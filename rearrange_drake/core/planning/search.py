@@ -14,6 +14,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..problem import KICK_MOVES
 from .policy import EpsilonGreedyPolicy, PlanStep, random_action_probability
 
 ProgressFn = Callable[["SearchProgress"], None]
@@ -187,12 +188,47 @@ KICK_GAIN = 1e-3
 by this fraction since the last progress (the many tiny gains of a stuck search do not count)."""
 
 
+EXTRACT_SIDES = 2.0
+"""How far an extraction kick pushes its block: this many times the block's longer side (two sides
+took a turned block out of its letter's column on word-abc8; ``benchmarks/generality.md``)."""
+
+
+def extraction_push(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
+                    clock: _Clock) -> list[PlanStep]:
+    """The extraction kick from ``state`` (one policy step): a block not at goal, picked at
+    random, pushed out over :data:`EXTRACT_SIDES` of its sides, the pusher's face centred on it,
+    in the direction of the velocity set that leaves the lowest cost (the one that disturbs its
+    neighbours least; :meth:`~rearrange_drake.core.planning.actions.PushSampler.sample_extractions`,
+    rolled out as one batch). A flat face turns a turned block flush as it pushes it, and out of
+    its neighbours' way the search can bring it back aligned: no straight push can turn a block
+    back between placed neighbours, or take one out through a letter closed around it. Returns
+    the push as a one-step list, empty when none was executable."""
+    clock.iterations += 1
+    policy.samples += 1
+    goals = policy.goals
+    at_goal, _ = goals.status(state)
+    pushes = policy.sampler.sample_extractions(state, at_goal, rng, sides=EXTRACT_SIDES)
+    if policy.reject is not None:
+        pushes = [p for p in pushes if not policy.reject(state, p)]
+    if not pushes:
+        policy.failed_samples += 1
+        return []
+    b = policy.engine.push_batch(state, np.array([p.start[:2] for p in pushes]),
+                                 np.array([p.direction for p in pushes]),
+                                 np.array([p.max_distance for p in pushes]), np.zeros(len(pushes), dtype=np.bool_))
+    ok = b.valid & (b.distance > 0.0)
+    if not ok.any():
+        return []
+    k = int(np.flatnonzero(ok)[np.argmin(b.cost[ok])])
+    return [PlanStep(pushes[k], float(b.distance[k]), np.array(b.states[k]), float(b.cost[k]))]
+
+
 def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                           rho0: float, local_search_steps: int, time_limit_s: float | None,
                           max_iterations: int | None = None,
                           progress: ProgressFn | None = None, keep_states: bool = True,
                           warm_start: list[PlanStep] | None = None, kick_after_steps: int = 0,
-                          greedy_head_steps: int = 0,
+                          kick_move: str = "random", greedy_head_steps: int = 0,
                           clock: Callable[[], float] = time.perf_counter) -> SearchOutcome:
     """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
     (or reach TERMINAL); repeat from the end of the kept sequence. ``warm_start``: pushes
@@ -204,17 +240,24 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
     without beating the best plan is cut back to the best and kicked again. The plan returned
     is the best found (TERMINAL, else the lowest cost).
 
+    ``kick_move`` (:data:`KICK_MOVES`): what a kick is: ``random``, the more random local
+    search, ``extract``, one :func:`extraction_push` of a block not at goal, or ``mixed``, the two
+    in turn (extraction first).
+
     ``greedy_head_steps`` k > 0 (not in the paper): a local search from the plan's start (the
     plan still empty) takes its first k policy steps greedy and anneals after them, so that
     the plan's first push is random only when no sampled greedy push lowered the cost. A
     closed loop executes the heads of its plans, and a random head diverges most from the
     prediction (with the paper's annealing the first push is random with probability 0.36)."""
     clock = _Clock(time_limit_s, max_iterations, progress, now=clock)
+    if kick_move not in KICK_MOVES:
+        raise ValueError(f"kick_move must be one of {', '.join(KICK_MOVES)}, got {kick_move!r}")
     plan = _Plan(policy.goals, state, keep_states=keep_states)
     if warm_start:
         plan.extend(list(warm_start), clock)
     best = plan.snapshot()
     last_gain, gain_ref = clock.iterations, plan.snapshot()
+    kicks = 0
     while not plan.solved and not clock.out_of_budget():
         seg, _, cs, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps, rho0=rho0,
                                             clock=clock, greedy_head_steps=0 if plan.steps else greedy_head_steps)
@@ -228,8 +271,12 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                 and not clock.out_of_budget()):
             if plan.cost >= best.cost:
                 plan.restore(best, clock)
-            kick, _, _, _ = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps,
-                                                rho0=KICK_RHO_FACTOR * rho0, clock=clock)
+            kicks += 1
+            if kick_move == "extract" or (kick_move == "mixed" and kicks % 2):
+                kick = extraction_push(policy, plan.x, rng, clock=clock)
+            else:
+                kick, _, _, _ = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps,
+                                             rho0=KICK_RHO_FACTOR * rho0, clock=clock)
             if kick:
                 plan.extend(kick, clock)
                 if plan.solved or plan.cost < best.cost:
