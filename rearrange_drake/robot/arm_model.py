@@ -42,11 +42,11 @@ ACCELERATION_LIMITS_RAD_PER_S2 = (8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72)
 (``manipulation/models/iiwa_description/README.md`` in Drake: the averages of the experimental
 results in C. Larsen's 2019 Chalmers thesis, Table 4, that it cites; KUKA publishes none).
 The push planner's transits, descents and lifts stay within
-``PushControllerParams.joint_accel_fraction`` (0.9) of them, as within 0.9 of the velocity limits: each joint then reaches 0.9 of its rated
-velocity in 0.12-0.20 s. Gravity plus every joint at 0.9 of its limit at once, in every sign
-combination, needs at most 37 % of the effort limits in the postures checked (home and five
-reachable points over the table); the earlier limits (6, 6, 7.5, 5, 10, 10, 10, used in full)
-needed 32 %."""
+``PushControllerParams.joint_accel_fraction`` (0.9) of them, as within 0.9 of the velocity
+limits: each joint then reaches 0.9 of its rated velocity in 0.12-0.20 s. Gravity plus every
+joint at 0.9 of its limit at once, in every sign combination, needs at most 37 % of the effort
+limits in the postures checked (home and five reachable points over the table); the earlier
+limits (6, 6, 7.5, 5, 10, 10, 10, used in full) needed 32 %."""
 EFFORT_LIMITS_NM = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)
 LINK_MASSES_KG = (5.0, 5.76, 6.35, 3.5, 3.5, 3.5, 1.8, 1.2)
 LINK_COM_Z_M = (0.07, 0.13, 0.07, 0.13, 0.07, 0.12, 0.006, 0.015)

@@ -111,8 +111,8 @@ class PushControllerParams:
     at ``home_positions_rad`` (default False: the next push's approach starts where the lift
     ended). Landing on a block: detected from a tracking error above
     ``landing_threshold_m`` while the measured fence descends slower than
-    ``landing_speed_m_per_s`` (measured over one control period), or a vertical fence force
-    above ``landing_force_n``; handled by
+    ``landing_speed_m_per_s`` (since the last update that measured another height), or a
+    vertical fence force above ``landing_force_n`` on a contact above the push height; handled by
     at most ``max_retries`` back-offs of ``back_off_m``. ``control_period_s``: update period.
     """
 
@@ -325,12 +325,12 @@ class PushController(LeafSystem):
     def _landed(self, context, s: _State, t: float) -> tuple[bool, _State]:
         """Whether the fence is held up during the descent: a mostly vertical fence contact higher
         than ``landing_threshold_m`` above the push height (if contact results and fence ids are
-        known: the table under an overshooting fence is no landing), or a height tracking error above
-        ``landing_threshold_m`` while the fence descends slower than ``landing_speed_m_per_s``
-        since the last update (a fast descent lags its command by more than the threshold with
-        nothing under the fence; the speed is taken from the last measurement that differed, and
-        a height repeated for less than 2.5 control periods, which may be a stale measurement,
-        decides nothing). Returns it and the state with this update's fence height."""
+        known: the table under an overshooting fence is no landing), or a height tracking error
+        above ``landing_threshold_m`` while the fence descends slower than
+        ``landing_speed_m_per_s`` (a fast descent lags its command by more than the threshold
+        with nothing under the fence). The speed is taken since the last update that measured
+        another height; a height repeated for less than 2.5 control periods, which may be a stale
+        measurement, decides nothing. Returns it and the state with this update's fence height."""
         if self._fence_ids and self._contact_port.HasValue(context):
             above_table = self.params.push_height_m + self.params.landing_threshold_m
             cr = self._contact_port.Eval(context)
@@ -345,7 +345,8 @@ class PushController(LeafSystem):
             for i in range(cr.num_point_pair_contacts()):
                 info = cr.point_pair_contact_info(i)
                 pp = info.point_pair()
-                if (pp.id_A in self._fence_ids or pp.id_B in self._fence_ids) and info.contact_point()[2] > above_table:
+                if ((pp.id_A in self._fence_ids or pp.id_B in self._fence_ids)
+                        and info.contact_point()[2] > above_table):
                     f = info.contact_force()
                     if abs(f[2]) > max(self.params.landing_force_n, float(np.hypot(f[0], f[1]))):
                         return True, s
