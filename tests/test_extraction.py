@@ -13,7 +13,7 @@ import pytest
 from rearrange_drake.core.errors import ProblemError
 from rearrange_drake.core.planning.actions import PushSampler
 from rearrange_drake.core.planning.planner import Planner
-from rearrange_drake.core.planning.search import EXTRACT_SIDES, _Clock, extraction_push
+from rearrange_drake.core.planning.policy import EXTRACT_SIDES, EpsilonGreedyPolicy
 from rearrange_drake.core.problem_file import parse_problem
 
 SIDE = 25.4
@@ -69,10 +69,8 @@ def test_the_extraction_kick_takes_the_direction_that_disturbs_least_and_turns_t
     task = problem.make_task(0)
     planner = Planner(task, params=problem.planner)
     state = task.initial_state
-    clock = _Clock(None, None, None)
-    kick = extraction_push(planner.policy, state, np.random.default_rng(1), clock=clock)
-    assert len(kick) == 1 and clock.iterations == 1
-    step = kick[0]
+    step = planner.policy.extraction(state, np.random.default_rng(1))
+    assert step is not None
     assert step.push.block == 1 and abs(step.push.direction[0]) < 1e-12  # across the row
     assert step.distance == pytest.approx(EXTRACT_SIDES * SIDE)
     np.testing.assert_allclose(step.state[[0, 2]], state[[0, 2]], atol=1e-9)  # the neighbours stay
@@ -98,18 +96,18 @@ def test_mixed_kicks_alternate_extraction_and_random_kicks(monkeypatch):
     from rearrange_drake.core.problem_file import load_problem
 
     kinds = []
-    real_extraction, real_local = search.extraction_push, search.local_search
+    real_extraction, real_local = EpsilonGreedyPolicy.extraction, search.local_search
 
-    def extraction(*args, **kwargs):
+    def extraction(self, *args, **kwargs):
         kinds.append("extract")
-        return real_extraction(*args, **kwargs)
+        return real_extraction(self, *args, **kwargs)
 
     def local(policy, state, cost, rng, *, rho0, **kwargs):
         if rho0 == search.KICK_RHO_FACTOR * problem.planner.rho0:
             kinds.append("random")
         return real_local(policy, state, cost, rng, rho0=rho0, **kwargs)
 
-    monkeypatch.setattr(search, "extraction_push", extraction)
+    monkeypatch.setattr(EpsilonGreedyPolicy, "extraction", extraction)
     monkeypatch.setattr(search, "local_search", local)
     problem = load_problem(str(SUITE / "singulate-2-corners.yaml"))
     params = replace(problem.planner, kick_after_steps=500, kick_move="mixed", shorten_time_s=0.0)

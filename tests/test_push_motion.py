@@ -90,15 +90,8 @@ def test_default_cycle_goes_straight_to_the_next_push_within_the_limits(planner)
     second = planner.plan_push(first.end_time_s, first.end_positions_rad, (0.05, 0.05), (0.0, -1.0), 0.03)
     for traj in (first, second):
         assert [n for n, _, _ in traj.phases] == ["approach", "descend", "dwell", "push", "settle", "lift"]
-        t0, t1 = traj.phase_interval("approach")
-        ts = np.asarray(traj.positions.get_segment_times())
-        ts = ts[(ts >= t0 - 1e-12) & (ts <= t1 + 1e-12)]
-        qs = np.array([traj.value(t) for t in ts])
-        v, a = _segment_rates(ts, qs)
-        assert np.all(np.abs(v) <= p.joint_speed_fraction * VLIM * (1 + 1e-6))
-        assert np.all(np.abs(a) <= p.joint_accel_fraction * ALIM * (1 + 1e-6))
-        for vertical in ("descend", "lift"):
-            t0, t1 = traj.phase_interval(vertical)
+        for phase in ("approach", "descend", "lift"):
+            t0, t1 = traj.phase_interval(phase)
             ts = np.asarray(traj.positions.get_segment_times())
             ts = ts[(ts >= t0 - 1e-12) & (ts <= t1 + 1e-12)]
             v, a = _segment_rates(ts, np.array([traj.value(t) for t in ts]))

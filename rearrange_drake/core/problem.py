@@ -147,7 +147,7 @@ class PlannerParams:
     # what a kick appends: "random" (the more random local search above), "extract" (one push of
     # a block not at goal out over two of its sides, face centred, in the direction of the
     # velocity set that disturbs the rest least: a flat face turns a turned block flush, and out
-    # of its neighbours' way the search brings it back; search.extraction_push), or "mixed"
+    # of its neighbours' way the search brings it back; policy.EpsilonGreedyPolicy.extraction), or "mixed"
     # (the two in turn, extraction first)
     kick_move: str = "random"
     # where the pusher's face may meet the block it targets: "full" (any lateral offset at which

@@ -13,6 +13,8 @@ out of that block's path over d_r and kept if the cost does not rise.
 With ``greedy_min_gain`` g > 0 a greedy push is kept only if it lowers the cost by at least g
 (cost units: weighted length) or brings one more block within tolerance: pushes that gain a
 hair are not executed (0: any decrease, the paper's policy).
+:meth:`EpsilonGreedyPolicy.extraction` (ILS kicks, not in the paper) pushes a block not at goal out
+of where it sits, in the direction that disturbs the rest least.
 """
 
 from __future__ import annotations
@@ -40,6 +42,12 @@ class PlanStep:
         return {"start": [float(v) for v in p.start], "direction": [float(v) for v in p.direction],
                 "distance": float(self.distance), "max_distance": float(p.max_distance),
                 "greedy": bool(p.greedy), "block": int(p.block), "cost": float(self.cost)}
+
+
+EXTRACT_SIDES = 2.0
+"""How far an extraction push (:meth:`EpsilonGreedyPolicy.extraction`) takes its block: this many
+times the block's longer side (two sides took a turned block out of its letter's column on
+word-abc8; ``benchmarks/generality.md``)."""
 
 
 def random_action_probability(i: int, rho0: float) -> float:
@@ -124,13 +132,41 @@ class EpsilonGreedyPolicy:
                 pushes.append(push)
         if not pushes:
             return None
+        step = self._lowest(state, pushes, greedy=True, below=cost - 1e-12)
+        if step is not None and self.greedy_min_gain > 0.0 and not self._worth(state, cost, step.cost, step.state):
+            return None
+        return step
+
+    def extraction(self, state: np.ndarray, rng: np.random.Generator) -> PlanStep | None:
+        """An extraction push from ``state`` (one policy step): a block not at goal, picked at
+        random, pushed out over :data:`EXTRACT_SIDES` of its sides, the pusher's face centred on
+        it (:meth:`~rearrange_drake.core.planning.actions.PushSampler.sample_extractions`), in
+        the direction of the velocity set that leaves the lowest cost, i.e. that disturbs its
+        neighbours least (rolled out as one batch). A flat face turns a turned block flush as it
+        pushes it, and out of its neighbours' way a search can bring it back aligned: no straight
+        push turns a block back between placed neighbours, or takes one out through a letter
+        closed around it. None if no such push is executable."""
+        self.samples += 1
+        at_goal, _ = self.goals.status(state)
+        pushes = self.sampler.sample_extractions(state, at_goal, rng, sides=EXTRACT_SIDES)
+        if self.reject is not None:
+            pushes = [p for p in pushes if not self.reject(state, p)]
+        if not pushes:
+            self.failed_samples += 1
+            return None
+        return self._lowest(state, pushes, greedy=False)
+
+    def _lowest(self, state: np.ndarray, pushes: list[Push], *, greedy: bool,
+                below: float | None = None) -> PlanStep | None:
+        """Of ``pushes``, rolled out from ``state`` as one batch (steered if ``greedy``), the valid
+        one that moves the pusher and leaves the lowest cost (under ``below`` if given), or None."""
         b = self.engine.push_batch(state, np.array([p.start[:2] for p in pushes]),
                                    np.array([p.direction for p in pushes]),
-                                   np.array([p.max_distance for p in pushes]), np.ones(len(pushes), dtype=np.bool_))
-        ok = b.valid & (b.distance > 0.0) & (b.cost < cost - 1e-12)
+                                   np.array([p.max_distance for p in pushes]), np.full(len(pushes), greedy))
+        ok = b.valid & (b.distance > 0.0)
+        if below is not None:
+            ok &= b.cost < below
         if not ok.any():
             return None
         j = int(np.flatnonzero(ok)[np.argmin(b.cost[ok])])
-        if self.greedy_min_gain > 0.0 and not self._worth(state, cost, float(b.cost[j]), b.states[j]):
-            return None
         return PlanStep(pushes[j], float(b.distance[j]), np.array(b.states[j]), float(b.cost[j]))

@@ -188,41 +188,6 @@ KICK_GAIN = 1e-3
 by this fraction since the last progress (the many tiny gains of a stuck search do not count)."""
 
 
-EXTRACT_SIDES = 2.0
-"""How far an extraction kick pushes its block: this many times the block's longer side (two sides
-took a turned block out of its letter's column on word-abc8; ``benchmarks/generality.md``)."""
-
-
-def extraction_push(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
-                    clock: _Clock) -> list[PlanStep]:
-    """The extraction kick from ``state`` (one policy step): a block not at goal, picked at
-    random, pushed out over :data:`EXTRACT_SIDES` of its sides, the pusher's face centred on it,
-    in the direction of the velocity set that leaves the lowest cost (the one that disturbs its
-    neighbours least; :meth:`~rearrange_drake.core.planning.actions.PushSampler.sample_extractions`,
-    rolled out as one batch). A flat face turns a turned block flush as it pushes it, and out of
-    its neighbours' way the search can bring it back aligned: no straight push can turn a block
-    back between placed neighbours, or take one out through a letter closed around it. Returns
-    the push as a one-step list, empty when none was executable."""
-    clock.iterations += 1
-    policy.samples += 1
-    goals = policy.goals
-    at_goal, _ = goals.status(state)
-    pushes = policy.sampler.sample_extractions(state, at_goal, rng, sides=EXTRACT_SIDES)
-    if policy.reject is not None:
-        pushes = [p for p in pushes if not policy.reject(state, p)]
-    if not pushes:
-        policy.failed_samples += 1
-        return []
-    b = policy.engine.push_batch(state, np.array([p.start[:2] for p in pushes]),
-                                 np.array([p.direction for p in pushes]),
-                                 np.array([p.max_distance for p in pushes]), np.zeros(len(pushes), dtype=np.bool_))
-    ok = b.valid & (b.distance > 0.0)
-    if not ok.any():
-        return []
-    k = int(np.flatnonzero(ok)[np.argmin(b.cost[ok])])
-    return [PlanStep(pushes[k], float(b.distance[k]), np.array(b.states[k]), float(b.cost[k]))]
-
-
 def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                           rho0: float, local_search_steps: int, time_limit_s: float | None,
                           max_iterations: int | None = None,
@@ -241,7 +206,8 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
     is the best found (TERMINAL, else the lowest cost).
 
     ``kick_move`` (:data:`KICK_MOVES`): what a kick is: ``random``, the more random local
-    search, ``extract``, one :func:`extraction_push` of a block not at goal, or ``mixed``, the two
+    search, ``extract``, one extraction push of a block not at goal
+    (:meth:`~.policy.EpsilonGreedyPolicy.extraction`, one policy step), or ``mixed``, the two
     in turn (extraction first).
 
     ``greedy_head_steps`` k > 0 (not in the paper): a local search from the plan's start (the
@@ -273,7 +239,9 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                 plan.restore(best, clock)
             kicks += 1
             if kick_move == "extract" or (kick_move == "mixed" and kicks % 2):
-                kick = extraction_push(policy, plan.x, rng, clock=clock)
+                clock.iterations += 1
+                step = policy.extraction(plan.x, rng)
+                kick = [step] if step is not None else []
             else:
                 kick, _, _, _ = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps,
                                              rho0=KICK_RHO_FACTOR * rho0, clock=clock)
