@@ -89,6 +89,10 @@ VARIANTS = {
     # the paper's annealing from a plan's first step, and warm starts as they come (the default
     # before greedy_head_steps)
     "greedy-head-0": {"greedy_head_steps": 0},
+    # a random push the plan reaches is replanned from the observed state, not sent (the
+    # default since 2026-12-23), and the default before it: random pushes followed as planned
+    "replan-at-random": {"replan_at_random": True},
+    "follow-random": {"replan_at_random": False},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00

@@ -12,6 +12,7 @@ Two runs at a time by default (one per core). Example, from the repository root:
     python benchmarks/closed_loop_drake.py report > benchmarks/closed_loop_drake_table.md
     python benchmarks/closed_loop_drake.py render benchmarks/results/closed_loop_drake_runs/word-icra-apriltag-0.json \
         --png benchmarks/results/closed_loop_renders/word-icra-apriltag-0.png
+    python benchmarks/closed_loop_drake.py progress benchmarks/results/closed_loop_drake_runs/word-icra-apriltag-*.json
 
 The report compares with the paper's Table IV (real robot, epsilon-greedy, 30-minute cap:
 Sorting-32 5/5, Word-IcRa 3/5).
@@ -161,6 +162,29 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_progress(args) -> int:
+    """Per run log, how the count of objects at goal changed over the pushes of each kind: the
+    push greedy or random, and sent by following the plan, by a repair or by a replan (the
+    log's ``greedy`` and ``kind``): pushes, net change, gains, losses (and pushes that lost).
+    ``--first N``: only the first N pushes of each log (to compare runs of different lengths)."""
+    print("| log | pushes | kind | pushes of the kind | net change at goal | gained | lost | pushes that lost |")
+    print("|---|---|---|---|---|---|---|---|")
+    for path in args.logs:
+        log = json.loads(Path(path).read_text())
+        pushes = log.get("pushes", [])[:args.first] if args.first else log.get("pushes", [])
+        prev, by = 0, {}
+        for p in pushes:
+            if p.get("objects_at_goal") is None:
+                continue
+            key = f"{'greedy' if p.get('greedy') else 'random'}, {p.get('kind')}"
+            by.setdefault(key, []).append(p["objects_at_goal"] - prev)
+            prev = p["objects_at_goal"]
+        for key, v in sorted(by.items()):
+            print(f"| {Path(path).stem} | {len(pushes)} | {key} | {len(v)} | {sum(v):+d} | {sum(x for x in v if x > 0)} | "
+                  f"{-sum(x for x in v if x < 0)} | {sum(1 for x in v if x < 0)} |")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -180,6 +204,11 @@ def main(argv=None) -> int:
     g.add_argument("--png", required=True)
     g.add_argument("--pushes", action="store_true", help="draw the executed pushes on the last state")
     g.set_defaults(func=cmd_render)
+    q = sub.add_parser("progress", help="changes of the count at goal by kind of push (greedy / random; follow / "
+                                        "repair / replan)")
+    q.add_argument("logs", nargs="+")
+    q.add_argument("--first", type=int, default=0, help="only each log's first N pushes (0: all)")
+    q.set_defaults(func=cmd_progress)
     args = ap.parse_args(argv)
     return args.func(args)
 

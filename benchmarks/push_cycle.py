@@ -16,7 +16,10 @@ runs can be compared push for push (``--compare A.json B.json``).
 ``--kinematic`` plans the same pushes' trajectories one after the other with the controller's
 motion planner alone (no plant, no physics: each push starts where the previous one ended,
 ``closed_loop.settle_s`` plus one control period after it): the cycle time the station would
-take if no push landed on a block, cheap enough for every push of the plan.
+take if no push landed on a block, cheap enough for every push of the plan. With ``--run-log
+RUN.json`` (a ``rearrange run`` log) it times the commands that closed-loop run sent instead, in
+the run's scenario, and prints the log's own motion median beside it (as the loop saw each push
+end: up to one ``closed_loop.period_s`` late; retries included).
 
 ``--set KEY=VALUE`` overrides a scenario field (dotted path, value parsed as YAML), e.g.
 ``--set pusher.return_home=true`` or ``--set plant_config.time_step=0.004``.
@@ -144,28 +147,43 @@ def run_kinematic(args) -> dict:
     from rearrange_drake.robot.systems.push_controller import MakeArmControllerPlant, PushControllerParams
     from rearrange_drake.robot.systems.push_motion import PushMotionPlanner
 
-    plan, plan_path, scenario, task = _setup(args)
-    spec = ResolveStationSpec(scenario, task=task)
+    if args.run_log:  # the commands (SI) a closed-loop run sent, in its scenario
+        log = json.loads(open(args.run_log).read())
+        from rearrange_drake.robot.scenario import LoadScenario
+
+        scenario, plan_path = LoadScenario(filename=log["scenario"]), args.run_log
+        spec = ResolveStationSpec(scenario)
+        commands = [(p["command"]["start_xy_m"], p["command"]["direction"], p["command"]["distance_m"])
+                    for p in log["pushes"] if p.get("command")]
+        observed = [p["t_end_s"] - p["t_sent_s"] for p in log["pushes"] if p.get("command")]
+    else:
+        plan, plan_path, scenario, task = _setup(args)
+        spec = ResolveStationSpec(scenario, task=task)
+        mpu = spec.meters_per_unit
+        commands = [(np.asarray(p["start"][:2]) * mpu, p["direction"], float(p["distance"]) * mpu)
+                    for p in plan["pushes"]]
+        observed = None
     params = PushControllerParams.from_spec(spec, **_ctl(args))
     planner = PushMotionPlanner(MakeArmControllerPlant(spec), params)
-    mpu, wait = spec.meters_per_unit, scenario.closed_loop.settle_s + params.control_period_s
+    wait = scenario.closed_loop.settle_s + params.control_period_s
     q, t, sent, phases = np.asarray(params.home_positions_rad, float), 0.0, [], {}
     wall0 = time.perf_counter()
-    for push in plan["pushes"][:args.pushes]:
-        d = np.asarray(push["direction"], float)
-        traj = planner.plan_push(t, q, np.asarray(push["start"][:2]) * mpu, d / np.linalg.norm(d),
-                                 float(push["distance"]) * mpu)
+    for start, direction, distance in commands[:args.pushes]:
+        d = np.asarray(direction, float)
+        traj = planner.plan_push(t, q, np.asarray(start, float), d / np.linalg.norm(d), float(distance))
         for name, t0, t1 in traj.phases:
             phases.setdefault(name, []).append(t1 - t0)
         sent.append(t)
         q, t = traj.end_positions_rad, traj.end_time_s + wait
     cycles = list(np.diff(sent + [t]))
-    return {"mode": "kinematic", "scenario": args.scenario, "overrides": args.set + args.ctl, "plan": plan_path,
+    return {"mode": "kinematic", "scenario": log["scenario"] if args.run_log else args.scenario,
+            "overrides": args.set + args.ctl, "plan": plan_path,
             "pushes_run": len(sent), "controller": dict(vars(params)), "sim_s": t, "wall_s": time.perf_counter() - wall0,
             "cycle_median_s": float(np.median(cycles)), "cycle_p90_s": float(np.percentile(cycles, 90)),
             "cycle_mean_s": float(np.mean(cycles)), "cycles_s": cycles,
             "motion_median_s": float(np.median(cycles)) - wait, "motion_p90_s": float(np.percentile(cycles, 90)) - wait,
-            "loop_wait_s": wait, "phase_median_s": {k: float(np.median(v)) for k, v in phases.items()}}
+            "loop_wait_s": wait, "phase_median_s": {k: float(np.median(v)) for k, v in phases.items()},
+            "run_log_motion_median_s": None if observed is None else float(np.median(observed[:args.pushes]))}
 
 
 def _has(diagram, name: str) -> bool:
@@ -213,6 +231,9 @@ def main(argv=None) -> int:
                         help="override a PushControllerParams field (value parsed as YAML)")
     parser.add_argument("--max-sim-s", type=float, default=1000.0)
     parser.add_argument("--kinematic", action="store_true", help="trajectory durations only, no plant")
+    parser.add_argument("--run-log", default=None, metavar="RUN.json",
+                        help="with --kinematic: the pushes a closed-loop run sent (rearrange run --out), in its "
+                             "scenario, instead of a plan's")
     parser.add_argument("--json", default=None)
     parser.add_argument("--compare", nargs=2, default=None, metavar=("A.json", "B.json"))
     args = parser.parse_args(argv)
@@ -224,7 +245,10 @@ def main(argv=None) -> int:
         print(f"{out['pushes_run']} pushes (kinematic): cycle median {out['cycle_median_s']:.3f} s, p90 "
               f"{out['cycle_p90_s']:.3f} s, motion median {out['motion_median_s']:.3f} s, total {out['sim_s']:.1f} s; "
               "phase medians "
-              + ", ".join(f"{k} {v:.3f}" for k, v in out["phase_median_s"].items()), flush=True)
+              + ", ".join(f"{k} {v:.3f}" for k, v in out["phase_median_s"].items())
+              + ("" if out["run_log_motion_median_s"] is None else
+                 f"; the run log's motion median (as the loop saw it): {out['run_log_motion_median_s']:.3f} s"),
+              flush=True)
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(out, f, indent=1, default=str)

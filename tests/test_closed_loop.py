@@ -718,3 +718,34 @@ def test_a_greedy_headed_warm_start_drops_the_leading_random_pushes():
     again = r.resimulate(x, out)
     assert len(again) == len(out) and np.allclose(again[-1].state, out[-1].state)
     assert r._greedy_headed(x, [st for st in rest if not st.push.greedy]) == []
+
+
+def test_a_random_push_the_plan_reaches_is_replanned_not_sent():
+    from rearrange_drake.core.planning.replanning import LoopMemory
+
+    task = load_problem("sorting-24").make_task(1)
+    plan = Replanner(task).planner.plan(seed=1, time_limit_s=None, max_iterations=400).steps
+    k = next(i for i, st in enumerate(plan) if i > 0 and not st.push.greedy)
+    # the world did exactly what the plan predicted up to push k - 1; push k is random
+    mem = LoopMemory(plan=tuple(plan[k:]), sent=plan[k - 1], planned_once=True, replans=1)
+    observed = plan[k - 1].state
+    follow = Replanner(task, ReplanSettings(greedy_head_steps=3, replan_time_s=1.0, max_iterations=300))
+    d, _ = follow.after_push(observed, mem, aborted=False)
+    assert d.kind == "follow" and d.step is plan[k] and not d.step.push.greedy
+    last_resort = Replanner(task, ReplanSettings(greedy_head_steps=3, replan_time_s=1.0, max_iterations=300,
+                                                 replan_at_random=True))
+    d, mem2 = last_resort.after_push(observed, mem, aborted=False)
+    assert d.kind == "replan" and mem2.replans == 2
+    # a greedy push sampled from the observed state lowers the cost, so the one sent is greedy
+    goals = last_resort.goals
+    assert d.step.push.greedy and d.step.cost < goals.cost(observed)
+    # a repair that would start with the random push is not taken either
+    nudged = observed.copy()
+    nudged[int(plan[k - 1].push.block), 0] += 3.0  # diverged: beyond the 2-unit deviation
+    d, _ = last_resort.after_push(nudged, mem, aborted=False)
+    assert d.kind == "replan" and d.step.push.greedy
+    cfg = ClosedLoopConfig()
+    assert cfg.replan_at_random is True
+    from rearrange_drake.robot.closed_loop_config import closed_loop_errors
+    assert closed_loop_errors(ClosedLoopConfig(replan_at_random="yes")) == [
+        ("replan_at_random", "must be true or false, got 'yes'")]

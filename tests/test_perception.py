@@ -509,3 +509,22 @@ def test_ground_truth_estimator_and_wiring():
     with pytest.raises(ValueError, match="must be one of"):
         AddPoseEstimator(DiagramBuilder(), scenario=SimpleNamespace(estimator="magic"), block_ids=[0],
                          block_size_m=L, block_poses_port=None, cameras=[])
+
+
+def test_a_packed_tag_the_default_windows_miss_is_found_by_the_second_pass():
+    from rearrange_drake.robot.perception.detection import detect_tags, make_detector
+
+    # a 60 x 90 px crop of the under-table camera's render at the end of a Word-IcRa run: block
+    # 30 stood flat at its goal in the packed "a", next to block 26; the default adaptive-threshold
+    # windows found its square but did not decode it, for 30 s of the run
+    gray = cv2.imread(str(Path(__file__).parent / "data" / "packed_tags_under_table.png"), cv2.IMREAD_GRAYSCALE)
+    detector = make_detector()
+    assert [d.tag_id for d in detect_tags(gray, detector)] == [26]
+    found = detect_tags(gray, detector, expected_ids=[26, 30])
+    assert sorted(d.tag_id for d in found) == [26, 30]
+    # only missing expected ids are added; with none expected missing there is no second pass
+    assert [d.tag_id for d in detect_tags(gray, detector, expected_ids=[26])] == [26]
+    assert [d.tag_id for d in detect_tags(gray, detector, expected_ids=[26, 5])] == [26]
+    corners = next(d.corners_px for d in found if d.tag_id == 30)
+    side = np.linalg.norm(np.diff(np.vstack([corners, corners[:1]]), axis=0), axis=1)
+    assert np.all(np.abs(side - side.mean()) < 1.5)  # a square (about 20 px a side), not a sliver

@@ -84,6 +84,13 @@ class ClosedLoopConfig:
       0: the paper's annealing (a fresh plan's first push is random with probability 0.36) and
       warm starts as they come. In the planar proxy (Sorting-24, 10 seeds side by side) 3 cut
       the random pushes executed from 99 of 975 to 21 of 878 (``benchmarks/closed_loop.md``).
+    - ``replan_at_random``: when the push the plan would send next is random, replan from the
+      observed state instead of sending it (:class:`~rearrange_drake.core.planning.replanning.ReplanSettings`):
+      with ``greedy_head_steps`` > 0 every push sent is then random only when no greedy push
+      lowers the cost. False: random pushes in a plan are followed as planned. In the planar
+      proxy (10 seeds per problem, side by side) it cut the random pushes executed on
+      Sorting-24 from 46 to 16 and its median pushes from 117 to 77, with the same success
+      (``benchmarks/closed_loop.md``).
 
     Execution:
 
@@ -133,6 +140,7 @@ class ClosedLoopConfig:
     push_offsets: Optional[str] = None
     planning_clock: Optional[str] = None
     greedy_head_steps: int = 3
+    replan_at_random: bool = True
     settle_s: float = 0.2
     observe_s: Optional[float] = None
     confirm_s: float = 1.0
@@ -183,6 +191,9 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
         out.append(("planning_clock", f"must be cpu or wall (or unset), got {config.planning_clock!r}"))
     if not (isinstance(config.greedy_head_steps, int) and config.greedy_head_steps >= 0):
         out.append(("greedy_head_steps", f"must be an integer >= 0, got {config.greedy_head_steps!r}"))
+    for name in ("repair", "replan_at_random", "estimate_while_pushing"):
+        if not isinstance(getattr(config, name), bool):
+            out.append((name, f"must be true or false, got {getattr(config, name)!r}"))
     for name in ("max_stalled_replans", "max_pushes"):
         v = getattr(config, name)
         if not (isinstance(v, int) and v >= 1):

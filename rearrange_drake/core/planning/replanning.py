@@ -82,6 +82,14 @@ class ReplanSettings:
       this many policy steps from the observed state greedy (``Planner.plan``), and a warm start
       drops the leading random pushes of the rest of the plan (the rest re-simulated without
       them). 0: the paper's annealing from the first step, and warm starts as they come.
+    - ``replan_at_random``: a random push is never sent because the plan holds it: when the
+      push the plan would send next (followed or repaired) is random, the loop replans from the
+      observed state instead (warm-started from the rest of the plan without its leading random
+      pushes), so that with ``greedy_head_steps`` > 0 every push sent is random only when no
+      greedy push sampled from the observed state lowers the cost. A random push helps a search
+      out of a local minimum in the surrogate, where the plan then recovers; executed, it
+      scatters placed blocks in ways the surrogate did not predict, and the recovery it was
+      planned with is lost at the next divergence. False: random pushes are followed as planned.
     """
 
     algorithm: str = "ils"
@@ -101,6 +109,7 @@ class ReplanSettings:
     push_offsets: str | None = None
     clock: str = "wall"
     greedy_head_steps: int = 0
+    replan_at_random: bool = False
 
     def __post_init__(self):
         for name in ("deviation", "deviation_rad", "replan_time_s", "block_margin", "goal_margin", "shorten_time_s"):
@@ -216,7 +225,7 @@ class Replanner:
         if outcome == "done" and mem.sent is not None and mem.sent.state is not None:
             pos, yaw = pose_errors(self.task, x, mem.sent.state)
             dev, dev_rad = float(pos.max()), float(yaw.max())
-            if dev <= s.deviation and dev_rad <= s.deviation_rad and plan:
+            if dev <= s.deviation and dev_rad <= s.deviation_rad and plan and not self._replan_first(plan):
                 kind = "follow"
         if outcome == "aborted":
             plan = mem.plan  # the rest assumed the aborted push happened: repair or replan it
@@ -226,10 +235,12 @@ class Replanner:
             repaired = self.resimulate(x, plan)
             # never keep a forbidden push, neither in a repair nor in the warm start
             allowed = self._allowed_prefix(x, repaired, forbidden)
-            if repaired and len(allowed) == len(repaired) and self.goals.is_terminal(repaired[-1].state):
+            if (repaired and len(allowed) == len(repaired) and self.goals.is_terminal(repaired[-1].state)
+                    and not self._replan_first(repaired)):
                 plan, kind = tuple(repaired), "repair"
                 repairs += 1
-            if kind is None and s.greedy_head_steps and repaired and not repaired[0].push.greedy:
+            if (kind is None and (s.greedy_head_steps or s.replan_at_random) and repaired
+                    and not repaired[0].push.greedy):
                 allowed = self._allowed_prefix(x, self._greedy_headed(x, repaired), forbidden)
             warm = tuple(_best_prefix(allowed)) if kind is None else ()
         else:
@@ -292,6 +303,11 @@ class Replanner:
                 return []
             steps = self.resimulate(x, steps[k:])
         return steps
+
+    def _replan_first(self, steps) -> bool:
+        """Whether ``steps`` may not be sent as they are: they start with a random push and
+        ``replan_at_random`` is set."""
+        return self.settings.replan_at_random and not steps[0].push.greedy
 
     def _is_forbidden(self, x: np.ndarray, push: Push, forbidden) -> bool:
         return any(f.matches(self.task, x, push) for f in forbidden)

@@ -61,10 +61,43 @@ def to_gray(image) -> np.ndarray:
     raise ValueError(f"image must be (h, w), (h, w, 3) or (h, w, 4), got shape {img.shape}")
 
 
-def detect_tags(image, detector=None) -> list[TagDetection]:
-    """All tag36h11 markers in ``image`` (gray, RGB or RGBA uint8)."""
-    detector = detector if detector is not None else make_detector()
-    corners, ids, _ = detector.detectMarkers(to_gray(image))
+RETRY_THRESHOLD_WINDOW_MAX_PX = 53
+"""The largest adaptive-threshold window (pixels; OpenCV's default 23) of the second pass of
+:func:`detect_tags`. Seen from under the table, a tag in a packed row between the dark side
+faces of its neighbours was once found as a candidate square but not decoded by the default
+windows for 30 s of a Word-IcRa run, at rest and flat (the run failed on it as unseen); with
+windows up to 53 pixels it decoded, 0.06 mm and 2.7 degrees from its true pose
+(``benchmarks/perception.md``)."""
+
+
+def _detect(detector, gray) -> list[TagDetection]:
+    corners, ids, _ = detector.detectMarkers(gray)
     if ids is None:
         return []
     return [TagDetection(int(i), np.asarray(c, dtype=np.float64).reshape(4, 2)) for i, c in zip(ids.ravel(), corners)]
+
+
+def retry_detector(detector):
+    """``detector`` with adaptive-threshold windows up to :data:`RETRY_THRESHOLD_WINDOW_MAX_PX`
+    (the same dictionary and corner refinement)."""
+    import cv2
+
+    params = detector.getDetectorParameters()
+    params.adaptiveThreshWinSizeMax = max(params.adaptiveThreshWinSizeMax, RETRY_THRESHOLD_WINDOW_MAX_PX)
+    return cv2.aruco.ArucoDetector(detector.getDictionary(), params)
+
+
+def detect_tags(image, detector=None, *, expected_ids=None) -> list[TagDetection]:
+    """All tag36h11 markers in ``image`` (gray, RGB or RGBA uint8).
+
+    ``expected_ids``: ids that should be in the image. If some are not found, a second pass
+    with wider adaptive-threshold windows (:func:`retry_detector`) adds those of them it finds
+    (and nothing else); it costs one more detection only in frames that miss a block."""
+    detector = detector if detector is not None else make_detector()
+    gray = to_gray(image)
+    found = _detect(detector, gray)
+    if expected_ids is not None:
+        missing = {int(i) for i in expected_ids} - {d.tag_id for d in found}
+        if missing:
+            found += [d for d in _detect(retry_detector(detector), gray) if d.tag_id in missing]
+    return found

@@ -56,7 +56,8 @@ class AprilTagPoseEstimator(LeafSystem):
     ``estimated_poses``: EstimatedPoses (ids in ``block_ids`` order), computed from the state.
 
     Every ``period_s`` (and at initialization) it detects tag36h11 markers in each image (ArUco,
-    corner refinement), intersects the corners' rays with the tag plane of each camera's view, fits
+    corner refinement; a second pass with wider threshold windows for blocks the first missed),
+    intersects the corners' rays with the tag plane of each camera's view, fits
     x, y, yaw, fuses cameras, and folds the result into its state: a block not seen keeps its last
     estimate (``seen_now`` False, age growing); a block never seen is NaN and ``last_seen_s`` NaN, so
     the output never waits for every block. Unknown ids, duplicate ids in one image, implausible

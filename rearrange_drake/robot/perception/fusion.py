@@ -87,7 +87,9 @@ def estimate_frame(images: Mapping[str, np.ndarray], views: Mapping[str, CameraV
     ``implausible``; an id with more than one plausible square in one image ``duplicate`` (every
     copy; an implausible copy, such as a side tag seen obliquely, does not count); cameras whose
     estimates of one block differ by more than the fusion tolerances ``inconsistent`` (all of them).
-    Images missing from ``images`` (or None) are skipped.
+    Images missing from ``images`` (or None) are skipped. An image in which some of
+    ``block_ids`` are not found gets a second detection pass for those
+    (:func:`~rearrange_drake.robot.perception.detection.detect_tags`).
     """
     detector = detector if detector is not None else make_detector()
     known = None if block_ids is None else {int(i) for i in block_ids}
@@ -98,7 +100,7 @@ def estimate_frame(images: Mapping[str, np.ndarray], views: Mapping[str, CameraV
         if image is None:
             continue
         fit = []
-        for d in detect_tags(image, detector):
+        for d in detect_tags(image, detector, expected_ids=known):
             obs = Observation(name, d.tag_id, d.corners_px, None, "used")
             out.observations.append(obs)
             if known is not None and d.tag_id not in known:

@@ -36,7 +36,7 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                                              else config.prepush_clearance_m / mpu),
                           push_offsets=config.push_offsets,
                           clock=resolved_planning_clock(config, hardware=hardware),
-                          greedy_head_steps=config.greedy_head_steps)
+                          greedy_head_steps=config.greedy_head_steps, replan_at_random=config.replan_at_random)
 
 
 class RearrangementPlanner(PushLoop):
