@@ -70,6 +70,13 @@ def _plan(path: str | None) -> tuple[dict, str]:
     return read_plan(path), path
 
 
+def _apply_sets(scenario, items) -> None:
+    """Apply ``--set KEY=VALUE`` items to ``scenario``."""
+    for item in items:
+        key, _, value = item.partition("=")
+        _set(scenario, key, value)
+
+
 def _setup(args):
     """The plan, its path, the scenario with ``--set`` applied, and the plan's task."""
     from rearrange_drake.core.plan_io import task_from_plan
@@ -78,9 +85,7 @@ def _setup(args):
 
     plan, plan_path = _plan(args.plan)
     scenario = LoadScenario(filename=args.scenario)
-    for item in args.set:
-        key, _, value = item.partition("=")
-        _set(scenario, key, value)
+    _apply_sets(scenario, args.set)
     problem = load_problem(scenario.problem)
     return plan, plan_path, scenario, task_from_plan(plan, problem_file=str(problem.source), source=plan_path)
 
@@ -152,10 +157,12 @@ def run_kinematic(args) -> dict:
         from rearrange_drake.robot.scenario import LoadScenario
 
         scenario, plan_path = LoadScenario(filename=log["scenario"]), args.run_log
+        _apply_sets(scenario, args.set)
         spec = ResolveStationSpec(scenario)
         commands = [(p["command"]["start_xy_m"], p["command"]["direction"], p["command"]["distance_m"])
                     for p in log["pushes"] if p.get("command")]
-        observed = [p["t_end_s"] - p["t_sent_s"] for p in log["pushes"] if p.get("command")]
+        observed = [p["t_end_s"] - p["t_sent_s"] for p in log["pushes"][:args.pushes]
+                    if p.get("command") and p.get("t_end_s") is not None]  # not the push a cap cut short
     else:
         plan, plan_path, scenario, task = _setup(args)
         spec = ResolveStationSpec(scenario, task=task)
@@ -183,7 +190,7 @@ def run_kinematic(args) -> dict:
             "cycle_mean_s": float(np.mean(cycles)), "cycles_s": cycles,
             "motion_median_s": float(np.median(cycles)) - wait, "motion_p90_s": float(np.percentile(cycles, 90)) - wait,
             "loop_wait_s": wait, "phase_median_s": {k: float(np.median(v)) for k, v in phases.items()},
-            "run_log_motion_median_s": None if observed is None else float(np.median(observed[:args.pushes]))}
+            "run_log_motion_median_s": None if observed is None else float(np.median(observed))}
 
 
 def _has(diagram, name: str) -> bool:
