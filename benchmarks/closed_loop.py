@@ -57,7 +57,10 @@ HERE = Path(__file__).resolve().parent
 DEFAULT_OUT = HERE / "results" / "closed_loop_planar.jsonl"
 DEFAULT_MD = HERE / "closed_loop.md"
 RECORD_VERSION = 1
-NOISE_M = 0.0003  # about the AprilTag estimator's position error (benchmarks/perception.md)
+# The proxy's default observation noise: 10x the AprilTag estimator's error on rendered scenes
+# (0.028 mm mean, benchmarks/perception.md; the apriltag-noise variant uses that), a margin
+# for what a real camera adds; separate-25 is the problem it costs most (benchmarks/closed_loop.md).
+NOISE_M = 0.0003
 NOISE_RAD = 0.005
 WORLD_ENGINE = "box2d"
 PUSH_DURATION_S = 1.0
@@ -102,6 +105,10 @@ EARLIER_VARIANTS = ("earlier-default", "earlier-apriltag-noise")
 # Records of commit 63e7200, whose confirmation started only from an observation inside the
 # tightened tolerances (the tolerances less goal_margin_m), not inside the goals' own
 TIGHT_TRIGGER_VARIANTS = ("tight-trigger", "apriltag-noise-tight-trigger")
+# Records of the default and apriltag-noise variants made with the code of 2026-12-16 22:45-24:00
+# UTC (wall-clock planning budgets, plans starting with the annealing's random pushes, random
+# pushes followed as planned), renamed when the default rows were rerun on 2026-12-23.
+DEC16_VARIANTS = ("default-2026-12-16", "apriltag-noise-2026-12-16")
 NOISE_SCALE = {"noise-free": 0.0, "noise-avg-10": 1.0 / math.sqrt(10.0)}
 # the variants of these two tables ran with the earlier code: their baseline is earlier-default
 CONFIG_VARIANTS = ("earlier-default", "replan-every-push", "no-repair", "deviation-inf")
@@ -489,11 +496,13 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          f"- Machine: {machine.get('cpu', '?')}, {machine.get('nproc', '?')} cores (`nproc`), Python "
          f"{machine.get('python', '?')}; 2 worker processes, one run each, single-threaded "
          "(`NUMBA_NUM_THREADS=1`). Other development processes shared the 2 cores, so wall times are "
-         "upper bounds and a 3 s replan budget bought fewer rollouts than on an idle machine (which also makes "
-         "runs not exactly repeatable: budgets are wall-clock).",
+         "upper bounds. Planning budgets count the process's CPU seconds (`planning_clock`), so the load "
+         "changes the wall time, not the search; rows made before that clock was adopted (the comparison "
+         "\"the planning clock\" below) had wall-clock budgets, which bought fewer rollouts on a busy machine.",
          f"- World: `PlanarPushWorld(engine=\"box2d\")` (the quasi-static surrogate plans, Box2D executes), "
          f"push duration {PUSH_DURATION_S:g} s, observation noise σ = {NOISE_M * 1e3:g} mm per axis and "
-         f"{NOISE_RAD:g} rad, independent per frame (about the AprilTag estimator's error), seeded with the trial "
+         f"{NOISE_RAD:g} rad, independent per frame (10 times the AprilTag estimator's position error on rendered "
+         "scenes: a stress test; the `apriltag-noise` rows use the measured error), seeded with the trial "
          "seed; the default scenario's table for the problem (`ResolveStationSpec`: 1.0 × 0.8 m, 6.35 mm per "
          "unit).",
          "- Open loop: ILS on the surrogate from the task's initial state at the problem's time limit (it stops "
@@ -521,7 +530,11 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "push settles (σ / √5); rows `no-confirm`: "
          "`confirm_s = 0`, a single TERMINAL observation ends the run; rows `tight-trigger`: commit 63e7200, whose "
          "confirmation started only from an observation inside the tightened tolerances (with noise "
-         "comparable to `goal_margin_m` no single frame ever was, for 25 blocks at once). Rows `earlier-...` (and the open-loop "
+         "comparable to `goal_margin_m` no single frame ever was, for 25 blocks at once). Rows `...-2026-12-16`: "
+         "the default and apriltag-noise settings run with the code of 2026-12-16 22:45-24:00 UTC (wall-clock "
+         "planning budgets; plans that start with the annealing's random pushes, and random pushes followed as "
+         "planned: before `planning_clock: cpu`, `greedy_head_steps` and `replan_at_random`); the `closed` rows "
+         "are this code's. Rows `earlier-...` (and the open-loop "
          "rows, and the two variant tables below): runs made with the code of 2026-12-16 13:00-15:00 UTC "
          "(no `goal_margin_m`, no plan shortening, no confirmation, the paper's sampler), kept for "
          "comparison.", "",
@@ -530,10 +543,11 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "median simulated (s) |",
          "|---|---|---|---|---|---|---|---|---|---|"]
     for p in problems:
-        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "observe-0.5"),
+        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "default-2026-12-16"),
+                              ("closed", "observe-0.5"),
                               ("closed", "tight-trigger"),
                               ("closed", "earlier-default"), ("closed", "no-confirm"), ("closed", "apriltag-noise"),
-                              ("closed", "earlier-apriltag-noise")):
+                              ("closed", "apriltag-noise-2026-12-16"), ("closed", "earlier-apriltag-noise")):
             rs = sorted((r for r in records if r["problem"] == p and r["mode"] == mode and r["variant"] == variant),
                         key=lambda r: r["seed"])
             if not rs:

@@ -102,7 +102,7 @@ def cmd_run(args) -> int:
     todo = [(s, e, n) for s in args.scenarios.split(",") for e in args.estimators.split(",") for n in seeds(args.seeds)
             if (s, e, n) not in have]
     print(f"{len(todo)} runs to do ({len(have)} already in {out})", file=sys.stderr, flush=True)
-    extra = ["--max-sim-s", str(args.max_sim_s)]
+    extra = ["--max-sim-s", str(args.max_sim_s)] + (["--log-states"] if args.log_states else [])
     with ThreadPoolExecutor(max_workers=args.workers) as pool, out.open("a") as f:
         futures = [pool.submit(one_run, s, e, n, extra) for s, e, n in todo]
         for fut in futures:
@@ -154,6 +154,17 @@ def cmd_render(args) -> int:
 
     log = json.loads(Path(args.log).read_text())
     task = load_problem(log["problem_file"]).make_task(int(log["seed"]))
+    if args.push is not None:
+        p = next((p for p in log["pushes"] if p.get("index") == args.push), None)
+        if p is None or p.get("before") is None or p.get("observed") is None:
+            print(f"{args.log}: pushes: push {args.push} has no logged states (run with --log-states)", file=sys.stderr)
+            return 2
+        title = (f"{log['target']} ({log['estimator']}, seed {log['seed']}), push {args.push} ({p['kind']}, "
+                 f"{'greedy' if p['greedy'] else 'random'}): lost {p.get('lost')}, not predicted "
+                 f"{p.get('lost_unpredicted')}, gained {p.get('gained')}")
+        print(render_task(task, np.array(p["before"], dtype=float), np.array(p["observed"], dtype=float), args.png,
+                          title=title, pushes=[p], labels=("decided from", "observed after"), pushes_on_first=True))
+        return 0
     final = np.array([b["pose"] for b in log["blocks"]], dtype=float)
     pushes = [p for p in log["pushes"] if p.get("start") is not None and not p.get("fault")] if args.pushes else None
     title = (f"{log['target']} ({log['estimator']}, seed {log['seed']}): {log['mode']} after {log['pushes_sent']} pushes, "
@@ -166,9 +177,14 @@ def cmd_progress(args) -> int:
     """Per run log, how the count of objects at goal changed over the pushes of each kind: the
     push greedy or random, and sent by following the plan, by a repair or by a replan (the
     log's ``greedy`` and ``kind``): pushes, net change, gains, losses (and pushes that lost).
-    ``--first N``: only the first N pushes of each log (to compare runs of different lengths)."""
-    print("| log | pushes | kind | pushes of the kind | net change at goal | gained | lost | pushes that lost |")
-    print("|---|---|---|---|---|---|---|---|")
+    Logs that name the blocks each push took out of and brought into their goals (``lost``,
+    ``gained``, ``lost_unpredicted``) count those blocks, and how many of the lost ones the
+    surrogate's prediction still had at goal; older logs count the net change of each push
+    (and the unpredicted losses of the pushes that name them). ``--first N``: only the first N pushes of each log (to compare
+    runs of different lengths)."""
+    print("| log | pushes | kind | pushes of the kind | net change at goal | gained | lost | pushes that lost | "
+          "lost, not predicted |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for path in args.logs:
         log = json.loads(Path(path).read_text())
         pushes = log.get("pushes", [])[:args.first] if args.first else log.get("pushes", [])
@@ -177,11 +193,98 @@ def cmd_progress(args) -> int:
             if p.get("objects_at_goal") is None:
                 continue
             key = f"{'greedy' if p.get('greedy') else 'random'}, {p.get('kind')}"
-            by.setdefault(key, []).append(p["objects_at_goal"] - prev)
+            if isinstance(p.get("lost"), list):
+                change = (len(p["gained"]), len(p["lost"]), len(p["lost_unpredicted"]))
+            else:
+                d = p["objects_at_goal"] - prev
+                change = (max(d, 0), max(-d, 0), None)
+            by.setdefault(key, []).append(change)
             prev = p["objects_at_goal"]
         for key, v in sorted(by.items()):
-            print(f"| {Path(path).stem} | {len(pushes)} | {key} | {len(v)} | {sum(v):+d} | {sum(x for x in v if x > 0)} | "
-                  f"{-sum(x for x in v if x < 0)} | {sum(1 for x in v if x < 0)} |")
+            gained, lost = sum(c[0] for c in v), sum(c[1] for c in v)
+            logged = [c[2] for c in v if c[2] is not None]
+            unpredicted = str(sum(logged)) if len(logged) == len(v) else (
+                f"{sum(logged)} (of {len(logged)} pushes logged)" if logged else "–")
+            print(f"| {Path(path).stem} | {len(pushes)} | {key} | {len(v)} | {gained - lost:+d} | {gained} | {lost} | "
+                  f"{sum(1 for c in v if c[1] > 0)} | {unpredicted} |")
+    return 0
+
+
+SWEEP_CLASSES = ("engaged", "grazed", "near miss", "clear")
+
+
+def sweep_classes(problem, before, push, *, graze: float = 3.0, near: float = 3.0) -> list[str]:
+    """How the pusher's straight sweep of ``push`` (a run-log push: ``start``, ``direction``,
+    ``distance``, problem units) meets each block of state ``before`` (n, 3): ``engaged`` (the
+    face overlaps the block by ``graze`` or more across the direction of motion), ``grazed``
+    (by less), ``near miss`` (the sweep passes within ``near`` of the block), else ``clear``.
+    Blocks the sweep does not reach along the direction of motion are clear. The pusher only:
+    blocks carried by other blocks are not counted."""
+    import numpy as np
+
+    d = np.array(push["direction"][:2], dtype=float)
+    n = np.array([-d[1], d[0]])
+    s0 = np.array(push["start"][:2], dtype=float)
+    half_l, half_t = 0.5 * problem.pusher.length, 0.5 * problem.pusher.thickness
+    lo, hi = s0 @ d - half_t, s0 @ d + float(push["distance"]) + half_t
+    c0 = s0 @ n
+    out = []
+    for (x, y, th), (w, h) in zip(np.asarray(before, dtype=float), problem.block_sizes):
+        c, s_ = np.cos(th), np.sin(th)
+        corners = np.array([[x + c * u - s_ * v, y + s_ * u + c * v] for u in (-w / 2, w / 2) for v in (-h / 2, h / 2)])
+        a, b = corners @ d, corners @ n
+        if a.max() <= lo or a.min() >= hi:
+            out.append("clear")
+            continue
+        overlap = min(b.max(), c0 + half_l) - max(b.min(), c0 - half_l)
+        out.append("engaged" if overlap >= graze else "grazed" if overlap > 0 else
+                   "near miss" if overlap > -near else "clear")
+    return out
+
+
+def cmd_losses(args) -> int:
+    """Over the pushes of run logs written with ``--log-states``: the blocks at goal before each
+    push; the one the push is aimed at (the block the prediction moves most) on its own row, the
+    others by how the pusher's sweep met them (:func:`sweep_classes`) and by whether the
+    prediction moved them (by ``--still`` problem units or more); how many lost their goal, and
+    how many of those the prediction still had at goal."""
+    import numpy as np
+
+    from rearrange_drake.core.goals import Goals
+    from rearrange_drake.core.problem_file import load_problem
+
+    counts: dict = {}
+    for path in args.logs:
+        log = json.loads(Path(path).read_text())
+        task = load_problem(log["problem_file"]).make_task(int(log["seed"]))
+        goals = Goals(task)
+        for p in log["pushes"]:
+            if p.get("before") is None or p.get("observed") is None or p.get("predicted") is None or p.get("fault"):
+                continue
+            before, observed, predicted = (np.array(p[k], dtype=float) for k in ("before", "observed", "predicted"))
+            at, after, kept = (goals.status(x)[0] for x in (before, observed, predicted))
+            moved = np.linalg.norm(predicted[:, :2] - before[:, :2], axis=1)
+            aimed = int(np.argmax(moved))
+            for k, cls in enumerate(sweep_classes(task.problem, before, p, graze=args.graze, near=args.near)):
+                if not at[k]:
+                    continue
+                keys = ((("pushed block", "aimed"),) if k == aimed else
+                        (("sweep", cls), ("prediction", "moved" if moved[k] >= args.still else "still")))
+                for key in keys:
+                    c = counts.setdefault(key, [0, 0, 0])
+                    c[0] += 1
+                    c[1] += int(not after[k])
+                    c[2] += int(not after[k] and kept[k])
+    print(f"Blocks at goal before a push: the pushed block, and the others by how the pusher's sweep met them (grazed: "
+          f"overlap under {args.graze:g}, near miss: within {args.near:g} problem units), and by whether the "
+          f"prediction moved them ({args.still:g} units or more):", "",
+          "| block-pushes | class | count | lost their goal | of those, the prediction kept at goal |",
+          "|---|---|---|---|---|", sep="\n")
+    for key in ([("pushed block", "aimed")] + [("sweep", c) for c in SWEEP_CLASSES]
+                + [("prediction", "moved"), ("prediction", "still")]):
+        n, lost, unpredicted = counts.get(key, [0, 0, 0])
+        rate = f" ({100 * lost / n:.1f}%)" if n else ""
+        print(f"| {key[0]} | {key[1]} | {n} | {lost}{rate} | {unpredicted} |")
     return 0
 
 
@@ -195,6 +298,8 @@ def main(argv=None) -> int:
     r.add_argument("--workers", type=int, default=2)
     r.add_argument("--max-sim-s", type=float, default=1800.0)
     r.add_argument("--out", default=str(RESULTS))
+    r.add_argument("--log-states", action="store_true",
+                   help="rearrange run --log-states: each push's block states in the run logs (render --push)")
     r.set_defaults(func=cmd_run)
     p = sub.add_parser("report")
     p.add_argument("--out", default=str(RESULTS))
@@ -203,12 +308,23 @@ def main(argv=None) -> int:
     g.add_argument("log")
     g.add_argument("--png", required=True)
     g.add_argument("--pushes", action="store_true", help="draw the executed pushes on the last state")
+    g.add_argument("--push", type=int, default=None, metavar="N",
+                   help="draw push N instead: the state it was decided from (with the push) and the one observed "
+                        "after it (logs written with --log-states)")
     g.set_defaults(func=cmd_render)
     q = sub.add_parser("progress", help="changes of the count at goal by kind of push (greedy / random; follow / "
                                         "repair / replan)")
     q.add_argument("logs", nargs="+")
     q.add_argument("--first", type=int, default=0, help="only each log's first N pushes (0: all)")
     q.set_defaults(func=cmd_progress)
+    w = sub.add_parser("losses", help="blocks at goal lost, by how the pusher's sweep met them and whether the "
+                                      "prediction moved them (logs with --log-states)")
+    w.add_argument("logs", nargs="+")
+    w.add_argument("--graze", type=float, default=3.0, help="overlap (problem units) under which a contact is a graze")
+    w.add_argument("--near", type=float, default=3.0, help="gap (problem units) under which a sweep is a near miss")
+    w.add_argument("--still", type=float, default=0.5, help="predicted motion (problem units) under which a block "
+                                                             "counts as still")
+    w.set_defaults(func=cmd_losses)
     args = ap.parse_args(argv)
     return args.func(args)
 

@@ -68,6 +68,30 @@ def test_planner_system_solves_smoke_on_the_planar_world():
     # the surrogate world executes what the surrogate predicted, up to the observation noise
     assert np.median([r.error_max_m for r in done]) < 0.002
     assert loop.records[-1].objects_at_goal == 4
+    # each record's lost / gained blocks account for the change in the count at goal
+    previous = Goals(task).num_at_goal(done[0].before)
+    for r in done:
+        assert not set(r.lost) & set(r.gained) and set(r.lost_unpredicted) <= set(r.lost)
+        assert r.objects_at_goal == previous - len(r.lost) + len(r.gained)
+        previous = r.objects_at_goal
+
+
+def test_goal_changes_name_the_blocks_a_push_took_out_and_brought_in():
+    from rearrange_drake.robot.systems.push_loop import goal_changes
+
+    task = small_paper_problem().make_task(0)
+    goals = Goals(task)
+    before = np.array([[9.0, 9.0, 0.0], [20.0, 0.0, 0.0], [-9.0, -9.0, 0.0], [-9.0, -5.0, 0.0]])  # 0, 2, 3 at goal
+    after = before.copy()
+    after[1] = [9.0, 12.0, 0.0]  # brought in
+    after[2] = [-9.0, -20.0, 0.0]  # knocked out, the prediction kept it
+    after[3] = [0.0, 10.0, 0.0]  # taken out as predicted
+    predicted = after.copy()
+    predicted[2] = before[2]
+    ids = [10, 11, 12, 13]
+    assert goal_changes(goals, ids, before, after, predicted) == ((12, 13), (11,), (12,))
+    assert goal_changes(goals, ids, before, after) == ((12, 13), (11,), ())
+    assert goal_changes(goals, ids, before, before, predicted) == ((), (), ())
 
 
 @pytest.mark.parametrize("name", ["small", "sorting-24"])
@@ -257,6 +281,61 @@ def test_follow_within_the_deviation():
     d3, _ = r.after_push(seen, mem2, aborted=False)
     assert d3.kind == "follow" and d3.step is d2.plan[0]
     assert d3.deviation == pytest.approx(0.8 * DEV)
+
+
+def test_a_plan_that_reaches_terminal_is_progress_even_when_it_costs_more():
+    # a sorting region's cost counts distance inside its tolerance, so a TERMINAL state can cost
+    # more than one with blocks outside their regions; ILS keeps such a plan, and the loop must
+    # not count it as a stalled replan (Sorting-100 in the planar proxy failed on exactly that)
+    from types import SimpleNamespace
+
+    task = fixed_problem(POSES).make_task(0)
+    goals = Goals(task)
+    d, _ = replanner(task).start(task.initial_state)
+    found = (d.step,) + d.plan
+    assert goals.is_terminal(found[-1].state)
+    dearer = [replace(st, cost=goals.cost(task.initial_state) + 100.0) for st in found]
+    r = replanner(task, max_stalled_replans=1)
+    r.planner.plan = lambda *a, **k: SimpleNamespace(steps=dearer)
+    d2, mem2 = r.start(task.initial_state)
+    assert d2.kind == "replan" and d2.step is dearer[0] and mem2.stalled == 0
+    # a plan that neither lowers the cost nor ends TERMINAL is a stall (and here fails the run)
+    assert not goals.is_terminal(dearer[0].state)
+    r.planner.plan = lambda *a, **k: SimpleNamespace(steps=dearer[:1])
+    d3, _ = r.start(task.initial_state)
+    assert d3.kind == "failed" and d3.reason.startswith("no push found that lowers the cost")
+
+
+@pytest.mark.parametrize("growth, budgets", [(2.0, [5.0, 2.0, 4.0, 5.0]), (1.0, [5.0, 1.0, 1.0, 1.0])])
+def test_replans_after_a_stall_get_a_growing_budget_up_to_the_first_plans(growth, budgets):
+    from types import SimpleNamespace
+
+    task = fixed_problem(POSES).make_task(0)
+    d, _ = replanner(task).start(task.initial_state)
+    worse = [replace(d.step, cost=Goals(task).cost(task.initial_state) + 1.0)]  # no progress, not TERMINAL
+    seen = []
+
+    def plan(*args, time_limit_s=None, **kwargs):
+        seen.append(time_limit_s)
+        return SimpleNamespace(steps=worse)
+
+    r = replanner(task, first_plan_time_s=5.0, replan_time_s=1.0, max_stalled_replans=4, stall_budget_growth=growth)
+    r.planner.plan = plan
+    d, mem = r.start(task.initial_state)
+    while d.kind != "failed":
+        d, mem = r.after_push(task.initial_state, mem, aborted=False)
+    assert seen == budgets and d.stalled == 4
+    with pytest.raises(ValueError, match="stall_budget_growth"):
+        ReplanSettings(stall_budget_growth=0.5)
+    from rearrange_drake.robot.closed_loop_config import closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    assert closed_loop_errors(ClosedLoopConfig(stall_budget_growth=0.5)) == [
+        ("stall_budget_growth", "must be a number >= 1, got 0.5")]
+    problem = task.problem
+    settings = replan_settings(ClosedLoopConfig(), meters_per_unit=problem.units.meters_per_unit, problem=problem,
+                               table_xy_bounds_m=table_bounds_m(problem))
+    assert settings.stall_budget_growth == 2.0  # the closed loop's default
 
 
 @pytest.mark.parametrize("repair", [True, False])

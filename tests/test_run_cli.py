@@ -3,6 +3,7 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 from rearrange_drake.cli import main
@@ -85,6 +86,8 @@ def test_a_tiny_run_writes_the_run_log(tmp_path, capsys):
         assert math.isfinite(p["prediction_yaw_error_max_deg"])
         assert p["command"]["distance_m"] == pytest.approx(p["distance"] / 1000, abs=1e-6)
     assert pushes[-1]["objects_at_goal"] == 2
+    assert sum(len(p["gained"]) - len(p["lost"]) for p in pushes) == 2
+    assert all(set(p["lost_unpredicted"]) <= set(p["lost"]) for p in pushes)
     assert log["final_source"] == "ground_truth"
     blocks = log["blocks"]
     assert [b["id"] for b in blocks] == [0, 1] and [b["class"] for b in blocks] == ["red", "blue"]
@@ -92,6 +95,21 @@ def test_a_tiny_run_writes_the_run_log(tmp_path, capsys):
         assert b["at_goal"] is True and 0 <= b["position_error_mm"] <= 35.0 and b["yaw_error_deg"] is None
     assert log["goal_position_error_mm"]["max"] == max(b["position_error_mm"] for b in blocks)
     assert log["not_flat_events"] == [] and log["blocks_not_flat"] == []  # nothing tipped or rolled, push by push
+    assert all("before" not in p and "observed" not in p for p in pushes)  # states only with --log-states
+
+
+def test_log_states_writes_each_pushs_block_states(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    assert main(["run", "tiny", "--estimator", "ground_truth", "--out", str(out), "--log-states", "-q"]) == 0
+    log = json.loads(out.read_text())
+    pushes = log["pushes"]
+    for p in pushes:
+        for key in ("before", "predicted", "observed"):
+            assert np.asarray(p[key]).shape == (2, 3), key
+    for a, b in zip(pushes, pushes[1:]):  # each push is decided from the observation that ended the last
+        assert b["before"] == a["observed"]
+    final = np.array([b["pose"] for b in log["blocks"]])
+    assert np.abs(np.asarray(pushes[-1]["observed"]) - final).max() < 0.1  # mm: ground truth, the blocks at rest
 
 
 def test_a_too_small_time_cap_exits_1_with_the_reason(tmp_path, capsys):

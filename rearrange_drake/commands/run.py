@@ -60,6 +60,9 @@ def register(subparsers) -> None:
                    help="go on with the stopped simulated run logged in RUN.json (same scenario, --seed, --estimator "
                         "and --algorithm), from its last push boundary; the log is extended (in --out, default "
                         "RUN.json itself)")
+    p.add_argument("--log-states", action="store_true",
+                   help="also write each push's block states to the run log (decided from, predicted, observed; "
+                        "9 numbers per block per push), to render pushes afterwards")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress line; only the summary")
     h = p.add_argument_group("hardware", "the real arm over LCM (see docs/real_robot.md)")
     h.add_argument("--hardware", action="store_true",
@@ -163,7 +166,7 @@ def execute(args, scenario, *, plan=None, spec=None, header: dict, extend=None, 
     boundary: dict = {}  # the true block poses at the last push boundary (resume_state)
 
     def report(outcome_like) -> dict:
-        log = run_report(spec, outcome_like, header=header)
+        log = run_report(spec, outcome_like, header=header, states=bool(getattr(args, "log_states", False)))
         if tracks_flat:
             log["not_flat_events"] = list(flat_events)
         if boundary:

@@ -135,10 +135,12 @@ def _at_goal_text(task: Task, state: np.ndarray) -> str:
 
 
 def render_task(task: Task, initial_state: np.ndarray, final_state: np.ndarray, path: str | os.PathLike, *,
-                title: str | None = None, pushes: Sequence[Any] | None = None, dpi: int = 130) -> Path:
+                title: str | None = None, pushes: Sequence[Any] | None = None, dpi: int = 130,
+                labels: tuple[str, str] = ("initial", "final"), pushes_on_first: bool = False) -> Path:
     """Draw the initial and final states of ``task`` side by side and write a PNG to
     ``path`` atomically. ``pushes`` (PlanSteps or plan-file push dicts) draws the
-    pusher's path on the final panel: grey greedy pushes, red random ones."""
+    pusher's path on the final panel (on the first with ``pushes_on_first``): grey greedy
+    pushes, red random ones. ``labels``: the two panels' names."""
     path = Path(path)
     initial_state = np.asarray(initial_state, dtype=float).reshape(-1, 3)
     final_state = np.asarray(final_state, dtype=float).reshape(-1, 3)
@@ -146,10 +148,12 @@ def render_task(task: Task, initial_state: np.ndarray, final_state: np.ndarray, 
     aspect = ws.height / ws.width
     fig, axes = plt.subplots(1, 2, figsize=(10, 5 * aspect + 0.8))
     try:
-        _draw_panel(axes[0], task, initial_state, f"initial ({_at_goal_text(task, initial_state)})")
-        final_heading = f"final ({_at_goal_text(task, final_state)}"
-        final_heading += f", {len(pushes)} pushes)" if pushes is not None else ")"
-        _draw_panel(axes[1], task, final_state, final_heading, pushes)
+        first, second = labels
+        _draw_panel(axes[0], task, initial_state, f"{first} ({_at_goal_text(task, initial_state)})",
+                    pushes if pushes_on_first else None)
+        final_heading = f"{second} ({_at_goal_text(task, final_state)}"
+        final_heading += f", {len(pushes)} pushes)" if pushes is not None and not pushes_on_first else ")"
+        _draw_panel(axes[1], task, final_state, final_heading, None if pushes_on_first else pushes)
         fig.suptitle(title or task.problem.name, fontsize=11)
         fig.tight_layout()
         buf = io.BytesIO()

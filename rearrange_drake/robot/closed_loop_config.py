@@ -52,7 +52,11 @@ class ClosedLoopConfig:
     - ``first_plan_time_s``: wall-clock budget of the first plan (None: the problem's time limit);
       ``replan_time_s``: budget of each replan; ``max_iterations``: a cap on policy steps per plan
       (None: none), which makes runs repeatable for a seed when the budgets do not end a search first.
-    - ``max_stalled_replans``: replans in a row that find no cost-lowering push before the run fails.
+    - ``max_stalled_replans``: replans in a row that find no plan lowering the cost or reaching
+      TERMINAL before the run fails;
+      ``stall_budget_growth``: each replan after a stalled one gets this many times the budget of
+      the one before, up to the first plan's (2: 3, 6, 12 s; 1: ``replan_time_s`` every time).
+      Simulated time stands still while the planner plans, so a harder state costs wall time only.
     - ``block_margin_m``: planned pushes keep blocks this far inside the planner's block region,
       a margin against the surrogate's per-push error.
     - ``pusher_margin_m``: the pusher may use the table this far beyond the workspace (within
@@ -132,6 +136,7 @@ class ClosedLoopConfig:
     replan_time_s: float = 3.0
     max_iterations: Optional[int] = None
     max_stalled_replans: int = 3
+    stall_budget_growth: float = 2.0
     block_margin_m: float = 0.0
     pusher_margin_m: float = 0.04
     goal_margin_m: float = 0.0002
@@ -198,6 +203,9 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
         v = getattr(config, name)
         if not (isinstance(v, int) and v >= 1):
             out.append((name, f"must be an integer >= 1, got {v!r}"))
+    g = config.stall_budget_growth
+    if not (isinstance(g, (int, float)) and not isinstance(g, bool) and math.isfinite(g) and g >= 1):
+        out.append(("stall_budget_growth", f"must be a number >= 1, got {g!r}"))
     if config.max_iterations is not None and not (isinstance(config.max_iterations, int) and config.max_iterations >= 1):
         out.append(("max_iterations", f"must be an integer >= 1, got {config.max_iterations!r}"))
     return out

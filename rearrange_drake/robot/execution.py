@@ -94,9 +94,15 @@ def _num(v, digits: int = 6):
     return round(v, digits) if math.isfinite(v) else None
 
 
-def push_record_json(r: PushRecord) -> dict:
-    """One push of the run log (problem units unless the key names a unit)."""
-    return {
+def _state_json(x) -> list | None:
+    return None if x is None else [[_num(v, 4) for v in row] for row in np.asarray(x, dtype=float)]
+
+
+def push_record_json(r: PushRecord, *, states: bool = False) -> dict:
+    """One push of the run log (problem units unless the key names a unit). ``states``: add the
+    block states (n, 3) the push was decided from (``before``), the surrogate's prediction
+    after it (``predicted``) and the observation after it (``observed``), to render pushes."""
+    out = {
         "index": r.index, "kind": r.kind, "fault": r.fault, "detail": r.detail, "retries": r.retries,
         "planning_wall_s": _num(r.planning_wall_s, 4),
         "start": [_num(v) for v in r.start], "direction": [_num(v) for v in r.direction],
@@ -109,7 +115,12 @@ def push_record_json(r: PushRecord) -> dict:
         "prediction_yaw_error_mean_deg": _num(math.degrees(r.yaw_error_mean_rad), 3),
         "prediction_yaw_error_max_deg": _num(math.degrees(r.yaw_error_max_rad), 3),
         "objects_at_goal": r.objects_at_goal if r.finished else None,
+        "lost": list(r.lost) if r.finished else None, "gained": list(r.gained) if r.finished else None,
+        "lost_unpredicted": list(r.lost_unpredicted) if r.finished else None,
     }
+    if states:
+        out.update(before=_state_json(r.before), predicted=_state_json(r.predicted), observed=_state_json(r.observed))
+    return out
 
 
 def block_goal_errors(task, state: np.ndarray, meters_per_unit: float) -> list[dict]:
@@ -182,10 +193,11 @@ def add_heights_tilts(rows: list[dict], heights_tilts: np.ndarray) -> list[int]:
     return [rows[i]["id"] for i in not_flat_ids(ht)]
 
 
-def run_report(spec, outcome: RunOutcome, *, header: dict) -> dict:
-    """The run log: ``header`` (what was run), the outcome, every push, and (once the run has
-    ended) each block's error against its goal from the true final poses (or the last
-    observation, on hardware)."""
+def run_report(spec, outcome: RunOutcome, *, header: dict, states: bool = False) -> dict:
+    """The run log: ``header`` (what was run), the outcome, every push (with the block states
+    around it if ``states``: :func:`push_record_json`), and (once the run has ended) each
+    block's error against its goal from the true final poses (or the last observation, on
+    hardware)."""
     st = outcome.status
     loop = outcome.loop
     report = dict(header)
@@ -197,7 +209,7 @@ def run_report(spec, outcome: RunOutcome, *, header: dict) -> dict:
         "unconfirmed": st.unconfirmed, "sim_time_s": _num(outcome.sim_time_s, 3), "wall_time_s": _num(outcome.wall_time_s, 3),
         "real_time_rate": _num(outcome.sim_time_s / max(outcome.wall_time_s, 1e-9), 4),
         "units": {"length": spec.problem.units.length, "meters_per_unit": spec.meters_per_unit, "angle": "rad"},
-        "pushes": [push_record_json(r) for r in loop.records],
+        "pushes": [push_record_json(r, states=states) for r in loop.records],
     })
     final = None
     if outcome.final_poses_m is not None:

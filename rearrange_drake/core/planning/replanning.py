@@ -15,8 +15,9 @@ decides, at every push boundary, what to send next:
 
 An aborted push (the arm could not reach it, the fence landed on a block) is recorded as
 *forbidden* from the observed state: no plan sent from a state within the deviation of that one
-starts with the same push again. When replanning finds nothing that lowers the cost,
-``max_stalled_replans`` times in a row, the loop gives up with a reason that names the blocks
+starts with the same push again. When replanning finds nothing that lowers the cost or
+reaches TERMINAL, ``max_stalled_replans`` times in a row (each of these replans with a larger
+budget when ``stall_budget_growth`` > 1), the loop gives up with a reason that names the blocks
 not at goal instead of spending its budget over and over.
 
 Goals are resolved once, in the task; observed states are planned from as they are (blocks a
@@ -58,8 +59,10 @@ class ReplanSettings:
       ``replan_time_s``: budget of each later replan; ``max_iterations``: a cap on policy
       steps per plan instead (None: no cap); with it, and budgets that do not end the search
       first, the loop is deterministic for a seed.
-    - ``max_stalled_replans``: consecutive replans that find no cost-lowering push before the
-      loop fails.
+    - ``max_stalled_replans``: consecutive replans that find no plan lowering the cost or
+      reaching TERMINAL before the loop fails; ``stall_budget_growth`` g: each replan after a stalled one gets g times the
+      budget of the one before (``replan_time_s`` g^k after k stalls), up to the first plan's
+      budget (1: the same budget every time).
     - ``block_margin``: pushes must keep blocks this far inside the planner's block region
       (a safety margin against the model's per-push error).
     - ``pusher_bounds``: (xmin, xmax, ymin, ymax) where the pusher may go (None: the workspace);
@@ -100,6 +103,7 @@ class ReplanSettings:
     replan_time_s: float = 3.0
     max_iterations: int | None = None
     max_stalled_replans: int = 3
+    stall_budget_growth: float = 1.0
     block_margin: float = 0.0
     pusher_bounds: tuple[float, float, float, float] | None = None
     engine: str = "quasistatic"
@@ -124,6 +128,9 @@ class ReplanSettings:
             raise ValueError(f"push_offsets must be one of {', '.join(PUSH_OFFSETS)} or None, got {self.push_offsets!r}")
         if self.max_stalled_replans < 1:
             raise ValueError(f"max_stalled_replans must be >= 1, got {self.max_stalled_replans}")
+        g = self.stall_budget_growth
+        if not (isinstance(g, (int, float)) and math.isfinite(g) and g >= 1):
+            raise ValueError(f"stall_budget_growth must be a number >= 1, got {g!r}")
 
 
 @dataclass(frozen=True)
@@ -242,19 +249,19 @@ class Replanner:
             if (kind is None and (s.greedy_head_steps or s.replan_at_random) and repaired
                     and not repaired[0].push.greedy):
                 allowed = self._allowed_prefix(x, self._greedy_headed(x, repaired), forbidden)
-            warm = tuple(_best_prefix(allowed)) if kind is None else ()
+            warm = tuple(_best_prefix(allowed, self.goals)) if kind is None else ()
         else:
             warm = ()
         if kind is None:
             replans += 1
-            budget = s.first_plan_time_s if not mem.planned_once else s.replan_time_s
+            budget = s.first_plan_time_s if not mem.planned_once else self._replan_budget(stalled)
             self.planner.params = self._params[mem.planned_once]
             result = self.planner.plan(
                 x, rng=np.random.default_rng([self.seed, replans]), time_limit_s=budget,
-                max_iterations=s.max_iterations, warm_start=list(warm) if warm and warm[-1].cost < cost_x - 1e-12 else None,
+                max_iterations=s.max_iterations, warm_start=list(warm) if self._progress(warm, cost_x) else None,
                 forbidden=forbidden, greedy_head_steps=s.greedy_head_steps)
             steps = tuple(result.steps)
-            if not steps or steps[-1].cost >= cost_x - 1e-12:
+            if not self._progress(steps, cost_x):
                 stalled += 1
                 wall = time.perf_counter() - t0
                 reason = self._stall_reason(x, stalled)
@@ -289,6 +296,24 @@ class Replanner:
                        deviation_rad=dev_rad if math.isnan(d.deviation_rad) else d.deviation_rad), m
 
     # ------------------------------------------------------------------ helpers
+    def _replan_budget(self, stalled: int) -> float:
+        """A replan's budget after ``stalled`` stalled replans in a row: ``replan_time_s`` times
+        ``stall_budget_growth`` ** stalled, at most the first plan's (at least ``replan_time_s``)."""
+        s = self.settings
+        budget = s.replan_time_s * s.stall_budget_growth ** stalled
+        cap = s.first_plan_time_s if s.first_plan_time_s is not None else self._params[False].time_limit_s
+        return budget if cap is None else min(budget, max(float(cap), s.replan_time_s))
+
+    def _progress(self, steps, cost_x: float) -> bool:
+        """Whether pushes ``steps`` from a state of cost ``cost_x`` get anywhere: they end
+        TERMINAL or lower the cost. (ILS accepts a TERMINAL plan whatever its cost, and where
+        a goal's cost counts distance inside its tolerance, as a sorting region's does, a
+        TERMINAL state can cost more than a state with blocks outside their regions.)"""
+        if not steps:
+            return False
+        end = steps[-1]
+        return end.cost < cost_x - 1e-12 or (end.state is not None and bool(self.goals.is_terminal(end.state)))
+
     def resimulate(self, x: np.ndarray, steps) -> list[PlanStep]:
         """The pushes of ``steps`` rolled out again from ``x`` (:func:`.shorten.resimulate`)."""
         return resimulate(self.planner.engine, self.goals, x, steps)
@@ -342,11 +367,12 @@ def tightened(task: Task, margin: float) -> Task:
     return replace(task, goals=goals)
 
 
-def _best_prefix(steps) -> list[PlanStep]:
-    """The prefix of ``steps`` that ends at its lowest cost."""
+def _best_prefix(steps, goals: Goals) -> list[PlanStep]:
+    """The prefix of ``steps`` that ends at its first TERMINAL state, else at its lowest cost."""
     if not steps:
         return []
-    k = int(np.argmin([st.cost for st in steps]))
+    terminal = [k for k, st in enumerate(steps) if st.state is not None and goals.is_terminal(st.state)]
+    k = terminal[0] if terminal else int(np.argmin([st.cost for st in steps]))
     return list(steps[:k + 1])
 
 

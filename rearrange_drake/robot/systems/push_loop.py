@@ -90,7 +90,11 @@ class PushRecord:
     deciding it, ``predicted`` (n, 3) state after it; filled in when the push ends: ``fault``
     ('' or the controller's fault), ``detail``, ``retries``, ``observed`` (n, 3),
     ``error_mean_m`` / ``error_max_m`` / ``yaw_error_mean_rad`` / ``yaw_error_max_rad``
-    (observed against predicted), ``objects_at_goal``, ``t_sent_s`` / ``t_end_s``.
+    (observed against predicted), ``objects_at_goal``, ``t_sent_s`` / ``t_end_s``; ``before``
+    (n, 3): the observation the push was decided from; ``lost`` / ``gained``: ids of the blocks
+    the push took out of / brought within their goals' tolerance (``before`` against
+    ``observed``), and ``lost_unpredicted``: those of ``lost`` that ``predicted`` still had at
+    goal (:func:`goal_changes`).
     """
 
     index: int
@@ -114,6 +118,27 @@ class PushRecord:
     yaw_error_max_rad: float = math.nan
     objects_at_goal: int = -1
     t_end_s: float = math.nan
+    before: np.ndarray | None = None
+    lost: tuple = ()
+    gained: tuple = ()
+    lost_unpredicted: tuple = ()
+
+
+def goal_changes(goals: Goals, block_ids, before: np.ndarray, observed: np.ndarray,
+                 predicted: np.ndarray | None = None) -> tuple[tuple, tuple, tuple]:
+    """(lost, gained, lost_unpredicted): ids (``block_ids[k]`` for state row k) of the blocks at
+    goal in ``before`` and not in ``observed``, not at goal before and at goal after, and those
+    of the lost ones that ``predicted`` (the surrogate's state after the push; None: none) still
+    had at goal. Goal status as ``goals.status`` gives it (problem units)."""
+    was, _ = goals.status(np.asarray(before, dtype=np.float64))
+    now, _ = goals.status(np.asarray(observed, dtype=np.float64))
+    lost = was & ~now
+    unpredicted = np.zeros_like(lost)
+    if predicted is not None:
+        kept, _ = goals.status(np.asarray(predicted, dtype=np.float64))
+        unpredicted = lost & kept
+    ids = lambda mask: tuple(int(block_ids[k]) for k in np.flatnonzero(mask))  # noqa: E731
+    return ids(lost), ids(~was & now), ids(unpredicted)
 
 
 @dataclass(frozen=True)
@@ -370,6 +395,9 @@ class PushLoop(LeafSystem):
         r = s.records[-1]
         at_goal = int(self.goals.num_at_goal(x))
         kw = dict(finished=True, observed=x, objects_at_goal=at_goal)
+        if r.before is not None:
+            kw["lost"], kw["gained"], kw["lost_unpredicted"] = goal_changes(self.goals, self.block_ids, r.before, x,
+                                                                            r.predicted)
         if r.predicted is not None:
             pos, yaw = pose_errors(self.task, x, r.predicted)
             kw.update(error_mean_m=float(pos.mean() * self.mpu), error_max_m=float(pos.max() * self.mpu),
@@ -394,7 +422,7 @@ class PushLoop(LeafSystem):
         record = PushRecord(index=cmd.id, kind=kind, command=cmd, start=tuple(float(v) for v in push.start),
                             direction=tuple(float(v) for v in push.direction), distance=float(step.distance),
                             planning_wall_s=float(wall_s), predicted=step.state, t_sent_s=t,
-                            greedy=bool(push.greedy))
+                            greedy=bool(push.greedy), before=np.array(x, dtype=np.float64))
         status = replace(status, mode="executing", pushes_sent=status.pushes_sent + 1, reason=reason)
         return replace(s, phase="executing", command=cmd, status=status, records=s.records + (record,))
 

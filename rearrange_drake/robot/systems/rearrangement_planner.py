@@ -30,6 +30,7 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           deviation_rad=config.deviation_rad, repair=config.repair,
                           first_plan_time_s=config.first_plan_time_s, replan_time_s=config.replan_time_s,
                           max_iterations=config.max_iterations, max_stalled_replans=config.max_stalled_replans,
+                          stall_budget_growth=config.stall_budget_growth,
                           block_margin=config.block_margin_m / mpu, pusher_bounds=pusher,
                           goal_margin=config.goal_margin_m / mpu, shorten_time_s=config.replan_shorten_time_s,
                           prepush_clearance=(None if config.prepush_clearance_m is None
