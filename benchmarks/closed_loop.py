@@ -105,9 +105,10 @@ EARLIER_VARIANTS = ("earlier-default", "earlier-apriltag-noise")
 # Records of commit 63e7200, whose confirmation started only from an observation inside the
 # tightened tolerances (the tolerances less goal_margin_m), not inside the goals' own
 TIGHT_TRIGGER_VARIANTS = ("tight-trigger", "apriltag-noise-tight-trigger")
-# Records of the default and apriltag-noise variants made with the code of 2026-12-16 22:45-24:00
-# UTC (wall-clock planning budgets, plans starting with the annealing's random pushes, random
-# pushes followed as planned), renamed when the default rows were rerun on 2026-12-23.
+# Records of the default and apriltag-noise variants made with the code of 2026-12-16 22:45 to
+# 2026-12-17 01:45 UTC (wall-clock planning budgets, plans starting with the annealing's random
+# pushes, random pushes followed as planned), renamed when the default rows were rerun on
+# 2026-12-23.
 DEC16_VARIANTS = ("default-2026-12-16", "apriltag-noise-2026-12-16")
 NOISE_SCALE = {"noise-free": 0.0, "noise-avg-10": 1.0 / math.sqrt(10.0)}
 # the variants of these two tables ran with the earlier code: their baseline is earlier-default
@@ -494,7 +495,7 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "python benchmarks/closed_loop.py report",
          "```", "",
          f"- Machine: {machine.get('cpu', '?')}, {machine.get('nproc', '?')} cores (`nproc`), Python "
-         f"{machine.get('python', '?')}; 2 worker processes, one run each, single-threaded "
+         f"{machine.get('python', '?')}; one or two worker processes, one run each, single-threaded "
          "(`NUMBA_NUM_THREADS=1`). Other development processes shared the 2 cores, so wall times are "
          "upper bounds. Planning budgets count the process's CPU seconds (`planning_clock`), so the load "
          "changes the wall time, not the search; rows made before that clock was adopted (the comparison "
@@ -531,10 +532,12 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "`confirm_s = 0`, a single TERMINAL observation ends the run; rows `tight-trigger`: commit 63e7200, whose "
          "confirmation started only from an observation inside the tightened tolerances (with noise "
          "comparable to `goal_margin_m` no single frame ever was, for 25 blocks at once). Rows `...-2026-12-16`: "
-         "the default and apriltag-noise settings run with the code of 2026-12-16 22:45-24:00 UTC (wall-clock "
+         "the default and apriltag-noise settings run with the code of 2026-12-16 22:45 to 2026-12-17 01:45 UTC (wall-clock "
          "planning budgets; plans that start with the annealing's random pushes, and random pushes followed as "
-         "planned: before `planning_clock: cpu`, `greedy_head_steps` and `replan_at_random`); the `closed` rows "
-         "are this code's. Rows `earlier-...` (and the open-loop "
+         "planned: before `planning_clock: cpu`, `greedy_head_steps` and `replan_at_random`). The `closed` rows "
+         "of Singulate-33, Separate-25, Character and Sorting-24: commit b57a0d6 (2026-12-23 23:26 to 2026-12-24 "
+         "01:19 UTC, one worker; the stall changes of the next commit act only after a stalled replan, and none of "
+         "these runs ended on a stall); Sorting-100: with those changes. Rows `earlier-...` (and the open-loop "
          "rows, and the two variant tables below): runs made with the code of 2026-12-16 13:00-15:00 UTC "
          "(no `goal_margin_m`, no plan shortening, no confirmation, the paper's sampler), kept for "
          "comparison.", "",
