@@ -222,6 +222,8 @@ def sweep_classes(problem, before, push, *, graze: float = 3.0, near: float = 3.
     blocks carried by other blocks are not counted."""
     import numpy as np
 
+    from rearrange_drake.core.geometry import box_corners
+
     d = np.array(push["direction"][:2], dtype=float)
     n = np.array([-d[1], d[0]])
     s0 = np.array(push["start"][:2], dtype=float)
@@ -229,9 +231,8 @@ def sweep_classes(problem, before, push, *, graze: float = 3.0, near: float = 3.
     lo, hi = s0 @ d - half_t, s0 @ d + float(push["distance"]) + half_t
     c0 = s0 @ n
     out = []
-    for (x, y, th), (w, h) in zip(np.asarray(before, dtype=float), problem.block_sizes):
-        c, s_ = np.cos(th), np.sin(th)
-        corners = np.array([[x + c * u - s_ * v, y + s_ * u + c * v] for u in (-w / 2, w / 2) for v in (-h / 2, h / 2)])
+    for pose, size in zip(np.asarray(before, dtype=float), problem.block_sizes):
+        corners = box_corners(pose, size)
         a, b = corners @ d, corners @ n
         if a.max() <= lo or a.min() >= hi:
             out.append("clear")

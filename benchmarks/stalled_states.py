@@ -7,8 +7,8 @@ seed resolves the goals) and plans from that state, as one long replan would, fo
 number of policy steps (load-independent), once per planning seed, with the problem's planner
 parameters and any ``--set KEY=VALUE`` overrides (e.g. ``kick_after_steps=2000``,
 ``kick_move=mixed``). Prints one JSON line per plan: TERMINAL reached, steps used, pushes,
-objects at goal, cost, and whether the plan lowers the cost at all (a closed-loop replan that
-does not counts as stalled). ``LOG`` may also be ``RESULTS.jsonl:N``, line N (1-based) of the
+objects at goal, cost, and whether the plan lowers the cost at all (a closed-loop replan whose
+plan neither lowers the cost nor reaches TERMINAL counts as stalled). ``LOG`` may also be ``RESULTS.jsonl:N``, line N (1-based) of the
 planar proxy's results (``benchmarks/closed_loop.py planar``): the run's true final state, with
 the default scenario of its problem, as the proxy's ``RearrangementPlanner`` plans.
 

@@ -24,6 +24,7 @@ import numpy as np
 
 
 def main(argv=None) -> int:
+    from rearrange_drake.core.geometry import wrap_angle
     from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.robot.perception.detection import make_detector
     from rearrange_drake.robot.perception.fusion import estimate_frame
@@ -58,7 +59,7 @@ def main(argv=None) -> int:
             frame = estimate_frame(images, estimator.views, tag_side_m=estimator.tag_side_m, block_ids=ids,
                                    detector=make_detector())
             errs = {i: (math.hypot(x - truth[i, 0], y - truth[i, 1]) * 1e3,
-                        math.degrees(abs((t - truth[i, 2] + math.pi / 4) % (math.pi / 2) - math.pi / 4)))
+                        math.degrees(abs(float(wrap_angle(t - truth[i, 2], math.pi / 2)))))
                     for i, (x, y, t) in frame.poses.items()}
             row[name] = {"seen": len(frame.poses),
                          "position_error_mm_max": round(max(e[0] for e in errs.values()), 3),

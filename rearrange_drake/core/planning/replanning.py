@@ -60,9 +60,9 @@ class ReplanSettings:
       steps per plan instead (None: no cap); with it, and budgets that do not end the search
       first, the loop is deterministic for a seed.
     - ``max_stalled_replans``: consecutive replans that find no plan lowering the cost or
-      reaching TERMINAL before the loop fails; ``stall_budget_growth`` g: each replan after a stalled one gets g times the
-      budget of the one before (``replan_time_s`` g^k after k stalls), up to the first plan's
-      budget (1: the same budget every time).
+      reaching TERMINAL before the loop fails; ``stall_budget_growth`` g: each replan after a
+      stalled one gets g times the budget of the one before (``replan_time_s`` g^k after k
+      stalls), up to the first plan's budget (1: the same budget every time).
     - ``block_margin``: pushes must keep blocks this far inside the planner's block region
       (a safety margin against the model's per-push error).
     - ``pusher_bounds``: (xmin, xmax, ymin, ymax) where the pusher may go (None: the workspace);

@@ -137,7 +137,9 @@ def goal_changes(goals: Goals, block_ids, before: np.ndarray, observed: np.ndarr
     if predicted is not None:
         kept, _ = goals.status(np.asarray(predicted, dtype=np.float64))
         unpredicted = lost & kept
-    ids = lambda mask: tuple(int(block_ids[k]) for k in np.flatnonzero(mask))  # noqa: E731
+    def ids(mask):
+        return tuple(int(block_ids[k]) for k in np.flatnonzero(mask))
+
     return ids(lost), ids(~was & now), ids(unpredicted)
 
 
