@@ -13,6 +13,7 @@ Two runs at a time by default (one per core). Example, from the repository root:
     python benchmarks/closed_loop_drake.py render benchmarks/results/closed_loop_drake_runs/word-icra-apriltag-0.json \
         --png benchmarks/results/closed_loop_renders/word-icra-apriltag-0.png
     python benchmarks/closed_loop_drake.py progress benchmarks/results/closed_loop_drake_runs/word-icra-apriltag-*.json
+    python benchmarks/closed_loop_drake.py disturbances benchmarks/results/closed_loop_drake_runs/word-icra-ground_truth-2.json
 
 The report compares with the paper's Table IV (real robot, epsilon-greedy, 30-minute cap:
 Sorting-32 5/5, Word-IcRa 3/5).
@@ -289,6 +290,65 @@ def cmd_losses(args) -> int:
     return 0
 
 
+def cmd_disturbances(args) -> int:
+    """Over the pushes of run logs written with ``--log-states``: each push rolled out again on
+    the planner's surrogate from the state it was decided from, the blocks at goal it moves by
+    more than a third of their tolerance (other than the block it moves most, taken as its
+    target: the log does not name it), and what the push did to the count at goal in the plant.
+    Then, for penalties c, the pushes a greedy step with ``disturb_penalty: c`` would not have
+    executed (it lowered the surrogate's cost by less than c per disturbed block) and what those
+    did in the plant."""
+    import numpy as np
+
+    from rearrange_drake.core.goals import Goals
+    from rearrange_drake.core.planning.planner import set_regions
+    from rearrange_drake.core.planning.policy import DISTURB_FRACTION
+    from rearrange_drake.core.problem_file import load_problem
+    from rearrange_drake.core.surrogate.registry import make_engine
+
+    rows = []  # (surrogate gain, disturbed count, gained, lost)
+    for path in args.logs:
+        log = json.loads(Path(path).read_text())
+        task = load_problem(log["problem_file"]).make_task(int(log["seed"]))
+        goals = Goals(task)
+        engine = make_engine("quasistatic", task, block_region="workspace")
+        anywhere = (-1e9, 1e9, -1e9, 1e9)  # the logged push as it was sent: no region caps it
+        set_regions(engine, pusher_bounds=anywhere, block_bounds=anywhere)
+        ga = goals.arrays
+        move = np.where(ga.block_group >= 0, DISTURB_FRACTION * ga.tolerance[np.maximum(ga.block_group, 0)], np.inf)
+        for p in log["pushes"]:
+            if p.get("before") is None or p.get("observed") is None or p.get("fault"):
+                continue
+            before, observed = (np.array(p[k], dtype=float) for k in ("before", "observed"))
+            r = engine.push(before, p["start"][:2], p["direction"][:2], float(p["distance"]), greedy=False)
+            at, after = goals.status(before)[0], goals.status(observed)[0]
+            moved = np.hypot(*(r.state[:, :2] - before[:, :2]).T)
+            disturbed = (moved > move) & at
+            disturbed[int(np.argmax(moved))] = False
+            rows.append((float(goals.cost(before)) - r.cost, int(disturbed.sum()),
+                         int(np.sum(~at & after)), int(np.sum(at & ~after))))
+    if not rows:
+        print("no pushes with states (run logs written with --log-states)")
+        return 1
+    print("Pushes by the blocks at goal the surrogate has them disturb (moved by more than "
+          f"{DISTURB_FRACTION:.2g} of their tolerance), and what they did in the plant:", "",
+          "| blocks at goal disturbed | pushes | gained | lost | net per push |", "|---|---|---|---|---|", sep="\n")
+    for k in range(4):
+        sel = [r for r in rows if min(r[1], 3) == k]
+        if sel:
+            g, lost = sum(r[2] for r in sel), sum(r[3] for r in sel)
+            print(f"| {k if k < 3 else '3 or more'} | {len(sel)} | {g} | {lost} | {(g - lost) / len(sel):+.3f} |")
+    print("", "Pushes a greedy step with disturb_penalty c would not have executed (surrogate gain at most c per "
+          "disturbed block):", "", "| c (cost units) | pushes | their gained / lost in the plant | net of the other "
+          "pushes |", "|---|---|---|---|", sep="\n")
+    for c in args.penalties:
+        out = [r for r in rows if r[1] and r[0] <= c * r[1]]
+        rest = [r for r in rows if not (r[1] and r[0] <= c * r[1])]
+        print(f"| {c:g} | {len(out)} of {len(rows)} | {sum(r[2] for r in out)} / {sum(r[3] for r in out)} | "
+              f"{sum(r[2] - r[3] for r in rest):+d} |")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -326,6 +386,12 @@ def main(argv=None) -> int:
     w.add_argument("--still", type=float, default=0.5, help="predicted motion (problem units) under which a block "
                                                              "counts as still")
     w.set_defaults(func=cmd_losses)
+    z = sub.add_parser("disturbances", help="pushes by the blocks at goal the surrogate has them move, and what they "
+                                            "did in the plant (logs with --log-states)")
+    z.add_argument("logs", nargs="+")
+    z.add_argument("--penalties", type=lambda t: [float(v) for v in t.split(",")], default=[1.0, 3.0, 10.0],
+                   help="disturb_penalty values to count the pushes of (cost units, comma-separated)")
+    z.set_defaults(func=cmd_disturbances)
     args = ap.parse_args(argv)
     return args.func(args)
 

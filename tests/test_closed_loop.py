@@ -608,6 +608,24 @@ def test_the_closed_loop_can_plan_with_more_prepush_clearance_than_the_problem()
         ("prepush_clearance_m", "must be >= 0, got -1.0")]
 
 
+def test_the_closed_loop_can_penalise_disturbing_placed_blocks_whatever_the_problem_says():
+    from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    task = fixed_problem(POSES).make_task(0)
+    assert Replanner(task, ReplanSettings()).planner.policy.disturb_penalty == 0.0  # the problem's
+    settings = replan_settings(ClosedLoopConfig(disturb_penalty_m=0.00635), meters_per_unit=0.00635,
+                               problem=task.problem, table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert settings.disturb_penalty == pytest.approx(1.0)  # metres to the problem's units
+    assert Replanner(task, settings).planner.policy.disturb_penalty == pytest.approx(1.0)
+    assert replan_settings(ClosedLoopConfig(), meters_per_unit=0.00635, problem=task.problem,
+                           table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0)).disturb_penalty is None
+    assert closed_loop_errors(ClosedLoopConfig(disturb_penalty_m=-0.001)) == [
+        ("disturb_penalty_m", "must be >= 0, got -0.001")]
+    with pytest.raises(ValueError, match="disturb_penalty"):
+        ReplanSettings(disturb_penalty=float("nan"))
+
+
 def test_the_closed_loop_can_sample_centred_pushes_whatever_the_problem_says():
     from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
     from rearrange_drake.robot.systems.rearrangement_planner import replan_settings

@@ -483,6 +483,35 @@ def test_apriltag_estimator_reads_no_image_while_disabled(rng):
         sim.AdvanceTo(0.45)
 
 
+def test_ground_truth_estimator_does_not_see_a_tipped_block_and_keeps_its_last_flat_pose():
+    from pydrake.systems.analysis import Simulator
+
+    from rearrange_drake.robot.perception.estimator import TIPPED_TILT_DEG, GroundTruthPoseEstimator
+
+    est_sys = GroundTruthPoseEstimator([4, 7], max_tilt_deg=TIPPED_TILT_DEG, period_s=0.1)
+    sim = Simulator(est_sys)
+    ctx = sim.get_mutable_context()
+    poses, tilts = est_sys.GetInputPort("block_poses"), est_sys.GetInputPort("block_tilts")
+    poses.FixValue(ctx, [0.1, 0.2, 0.3, -0.1, 0.0, 1.0])
+    tilts.FixValue(ctx, [0.0, 0.5])  # both lying flat (a rolled cube is flat too: tilt 0)
+    sim.AdvanceTo(0.35)  # remembered at 0, 0.1, 0.2, 0.3
+    out = est_sys.GetOutputPort("estimated_poses")
+    assert out.Eval(ctx).seen_now.all()
+    poses.FixValue(ctx, [0.12, 0.2, 0.3, -0.05, 0.01, 0.2])  # both moved ...
+    tilts.FixValue(ctx, [0.0, 30.0])  # ... and block 7 tipped onto another's edge
+    sim.AdvanceTo(0.75)
+    est = out.Eval(ctx)
+    assert est.seen_now.tolist() == [True, False]
+    np.testing.assert_allclose(est.pose(4), [0.12, 0.2, 0.3])
+    np.testing.assert_allclose(est.pose(7), [-0.1, 0.0, 1.0])  # its last flat pose ...
+    assert est.last_seen_s.tolist() == [pytest.approx(0.75), pytest.approx(0.3)]  # ... and when it was seen
+    tilts.FixValue(ctx, [0.0, 1.0])  # flat again: seen where it is
+    est = out.Eval(ctx)
+    assert est.seen_now.all() and est.pose(7)[0] == pytest.approx(-0.05)
+    with pytest.raises(ValueError, match="max_tilt_deg"):
+        GroundTruthPoseEstimator([0], max_tilt_deg=0.0)
+
+
 def test_ground_truth_estimator_and_wiring():
     from types import SimpleNamespace
 

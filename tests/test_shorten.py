@@ -71,6 +71,22 @@ def _worth_it(goals, x, cost, step, gain):
     return cost - step.cost >= gain - 1e-9 or goals.num_at_goal(step.state) > goals.num_at_goal(x)
 
 
+def _paired_greedy_steps(plain, strict, x, *, seed, steps):
+    """(state, cost, plain step, strict step) for ``steps`` greedy policy steps taken from the
+    same draws by both policies, walking on with the plain one (through states with small and
+    large gains)."""
+    goals = plain.goals
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        cost = goals.cost(x)
+        replay = copy.deepcopy(rng)
+        a = plain.step(x, cost, 1.0, rng)
+        b = strict.step(x, cost, 1.0, replay)
+        yield x, cost, a, b
+        if a is not None:
+            x = a.state
+
+
 @pytest.mark.parametrize("k", [1, 4])
 def test_min_gain_keeps_only_greedy_pushes_that_gain_enough(k):
     """Same draws, with and without greedy_min_gain: the thresholded policy executes the same
@@ -82,14 +98,8 @@ def test_min_gain_keeps_only_greedy_pushes_that_gain_enough(k):
     strict = Planner(_task(0, greedy_candidates=k, greedy_min_gain=gain)).policy
     assert strict.greedy_min_gain == gain and plain.greedy_min_gain == 0.0
     goals = plain.goals
-    rng = np.random.default_rng(11)
-    x = task.initial_state
     dropped = kept = 0
-    for _ in range(300):
-        cost = goals.cost(x)
-        replay = copy.deepcopy(rng)
-        a = plain.step(x, cost, 1.0, rng)
-        b = strict.step(x, cost, 1.0, replay)
+    for x, cost, a, b in _paired_greedy_steps(plain, strict, task.initial_state, seed=11, steps=300):
         if a is None:
             assert b is None
             continue
@@ -100,7 +110,6 @@ def test_min_gain_keeps_only_greedy_pushes_that_gain_enough(k):
             kept += 1
             assert _worth_it(goals, x, cost, b, gain)
             assert b.push == a.push and b.cost == a.cost
-        x = a.state  # walk on with the plain policy, through states with small and large gains
     assert dropped > 0 and kept > 0  # both cases came up, so the test means something
 
 
@@ -114,6 +123,47 @@ def test_planner_with_min_gain_solves_with_worthwhile_greedy_pushes():
         if st.push.greedy:
             assert _worth_it(goals, x, goals.cost(x), st, 2.0)
         x = st.state
+
+
+def _disturbed(goals, x, step):
+    """Blocks at goal in ``x``, other than the push's target, that ``step`` moves by more than
+    a third of their tolerance."""
+    at_goal, _ = goals.status(x)
+    tol = goals.arrays.tolerance[goals.arrays.block_group]
+    moved = np.hypot(*(step.state[:, :2] - x[:, :2]).T) > tol / 3.0
+    moved[step.push.block] = False
+    return int(np.sum(moved & at_goal))
+
+
+@pytest.mark.parametrize("k", [1, 4])
+def test_disturb_penalty_keeps_only_greedy_pushes_that_gain_more_than_they_disturb(k):
+    """Same draws, with and without disturb_penalty: every greedy push the penalised policy
+    executes lowers the cost by more than the penalty for the placed blocks it moves; where the
+    plain policy's push moved placed blocks for less, the penalised one executes nothing, or
+    (K = 4) the candidate with the lowest cost plus penalty."""
+    penalty = 4.0
+    task = _task(0, greedy_candidates=k)
+    plain = Planner(task).policy
+    strict = Planner(_task(0, greedy_candidates=k, disturb_penalty=penalty)).policy
+    assert strict.disturb_penalty == penalty and plain.disturb_penalty == 0.0
+    goals = plain.goals
+    same = changed = 0
+    for x, cost, a, b in _paired_greedy_steps(plain, strict, task.initial_state, seed=5, steps=400):
+        if b is not None:
+            assert cost - b.cost > penalty * _disturbed(goals, x, b)
+        if a is None:
+            assert b is None
+            continue
+        if b is not None and b.push == a.push:
+            same += 1
+        else:  # changed only for a reason: a did not gain enough, or b costs less with its penalty
+            changed += 1
+            score_a = a.cost + penalty * _disturbed(goals, x, a)
+            if b is None:
+                assert score_a >= cost - 1e-9
+            else:
+                assert b.cost + penalty * _disturbed(goals, x, b) <= score_a + 1e-9
+    assert same > 0 and changed > 0  # both cases came up, so the test means something
 
 
 def test_prune_drops_a_push_the_plan_does_not_need():
@@ -178,7 +228,8 @@ def test_path_lengths():
                                         ("greedy_candidates", 100000), ("greedy_candidates", True),
                                         ("shorten_time_s", -1.0), ("shorten_time_s", float("nan")),
                                         ("greedy_min_gain", -0.5), ("greedy_min_gain", float("inf")),
-                                        ("greedy_min_gain", "1 mm")])
+                                        ("greedy_min_gain", "1 mm"), ("disturb_penalty", -1.0),
+                                        ("disturb_penalty", float("nan"))])
 def test_bad_settings_are_refused(key, value):
     with pytest.raises(ValueError, match="must be"):
         check_planner_value(key, value)
@@ -189,3 +240,5 @@ def test_good_settings_pass():
     check_planner_value("shorten_time_s", 0.0)
     check_planner_value("greedy_min_gain", 0.0)
     check_planner_value("greedy_min_gain", 1)
+    check_planner_value("disturb_penalty", 0.0)
+    check_planner_value("disturb_penalty", 3)

@@ -46,6 +46,7 @@ def test_ports_names_and_sizes(smoke, cache_dir):
         assert outputs[f"iiwa.{name}"].size() == 7
     assert outputs["iiwa.state_estimated"].size() == 14
     assert outputs["block_poses"].size() == 3 * 4
+    assert outputs["block_tilts"].size() == 4
     for name in ("contact_results", "query_object", "body_poses", "under_table.rgb_image",
                  "under_table.depth_image_32f", "estimated_poses"):
         assert name in outputs, name
@@ -62,6 +63,27 @@ def test_ports_names_and_sizes(smoke, cache_dir):
     expected = task.initial_state * np.array([0.001, 0.001, 1.0])
     np.testing.assert_allclose(station.GetOutputPort("block_poses").Eval(context).reshape(-1, 3), expected,
                                atol=1e-12)
+
+
+def test_the_ground_truth_estimator_reads_the_stations_tilts(smoke, cache_dir):
+    from dataclasses import replace
+
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    scenario = replace(smoke, estimator="ground_truth")
+    station = MakeRearrangementStation(scenario, block_cache_dir=cache_dir)
+    context = station.CreateDefaultContext()
+    assert np.allclose(station.GetOutputPort("block_tilts").Eval(context), 0.0, atol=1e-9)
+    plant = station.GetSubsystemByName("plant")
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    body = plant.GetBodyByName("block_2")
+    X = plant.EvalBodyPoseInWorld(plant_context, body)
+    tipped = RigidTransform(RollPitchYaw(np.radians(30.0), 0.0, 0.0), X.translation() + [0.0, 0.0, 0.005])
+    plant.SetFreeBodyPose(plant_context, body, tipped)
+    tilts = station.GetOutputPort("block_tilts").Eval(context)
+    assert tilts[2] == pytest.approx(30.0) and np.allclose(np.delete(tilts, 2), 0.0, atol=1e-9)
+    est = station.GetOutputPort("estimated_poses").Eval(context)
+    assert est.seen_now.tolist() == [True, True, False, True]  # the tipped block is not seen
 
 
 def test_blocks_resting_stay_put_and_the_arm_holds(smoke, cache_dir):

@@ -165,6 +165,12 @@ class PlannerParams:
     # decrease, the paper's policy); Word-IcRa's plans lost 40% of their pushes with 1 mm
     # (benchmarks/plan_length.md)
     greedy_min_gain: float = 0.0
+    # what a greedy push pays (cost units) for each block at goal, other than its target, that it
+    # moves by more than a third of that block's tolerance: executed only if it lowers the cost by
+    # more, and the best of several candidates by cost plus penalty (0: none, the paper's policy).
+    # For plants the surrogate mispredicts: in the Drake Word-IcRa runs the pushes that nudged
+    # placed blocks lost more blocks than they placed (benchmarks/closed_loop.md)
+    disturb_penalty: float = 0.0
     # goals whose several points each take any number of blocks (``capacity: unlimited``):
     # "unlimited" (each block heads for its nearest point, the paper's cost) or "balanced" (the
     # search's cost caps each point at ceil(blocks / points) of the group's blocks, so that no
@@ -215,7 +221,7 @@ def check_planner_value(key: str, value: Any) -> None:
     elif key in ("greedy_probability", "clear_probability"):
         if not (number and 0.0 <= value <= 1.0):
             raise ValueError(f"must be a number in [0, 1], got {excerpt(value)}")
-    elif key in ("prepush_clearance", "shorten_time_s", "greedy_min_gain"):
+    elif key in ("prepush_clearance", "shorten_time_s", "greedy_min_gain", "disturb_penalty"):
         if not (number and value >= 0.0):
             null = " or null" if key == "prepush_clearance" else ""
             raise ValueError(f"must be a number >= 0{null}, got {excerpt(value)}")

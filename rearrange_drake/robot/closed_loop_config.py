@@ -72,6 +72,11 @@ class ClosedLoopConfig:
       problem's): ``centre`` samples only pushes whose fence face spans the targeted block's
       centre line, whose turning the Drake plant follows far better than that of pushes on a
       corner (``benchmarks/surrogate_vs_drake.md``); ``full`` is the paper's sampler.
+    - ``disturb_penalty_m``: the planner's ``disturb_penalty`` (cost units in metres: weighted
+      length) instead of the problem's (None: the problem's): what a greedy push pays for each
+      placed block it moves by more than a third of its tolerance, so that plans place blocks
+      without nudging the placed ones, which a real plant turns into losses the surrogate does
+      not predict (``benchmarks/closed_loop.md``).
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
@@ -143,6 +148,7 @@ class ClosedLoopConfig:
     replan_shorten_time_s: float = 1.0
     prepush_clearance_m: Optional[float] = None
     push_offsets: Optional[str] = None
+    disturb_penalty_m: Optional[float] = None
     planning_clock: Optional[str] = None
     greedy_head_steps: int = 3
     replan_at_random: bool = True
@@ -183,6 +189,7 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("goal_margin_m")
     nonneg("replan_shorten_time_s")
     nonneg("prepush_clearance_m", allow_none=True)
+    nonneg("disturb_penalty_m", allow_none=True)
     nonneg("settle_s")
     nonneg("observe_s", allow_none=True)
     nonneg("confirm_s")

@@ -9,6 +9,7 @@ and on hardware, so a controller built against one runs against the other:
   (N m), 7 each.
 
 Simulation only: ``block_poses`` (3n: x_m, y_m, yaw_rad per block in id order, ground truth),
+``block_tilts`` (n, deg off lying flat on any face),
 ``estimated_poses`` (abstract ``EstimatedPoses`` from the estimator chosen by
 ``scenario.estimator``, :func:`rearrange_drake.robot.perception.wiring.AddPoseEstimator`),
 ``contact_results``, ``query_object``, ``body_poses``, ``iiwa.state_estimated`` (14: q, v),
@@ -179,7 +180,7 @@ def _add_cameras(builder, plant, scene_graph, scenario, lcm_buses):
     return cameras
 
 
-def _add_estimator(builder, spec, block_poses_port, cameras):
+def _add_estimator(builder, spec, block_poses_port, block_tilts_port, cameras):
     """The scenario's pose estimator (AddPoseEstimator); returns its ``estimated_poses`` port."""
     from .perception.wiring import AddPoseEstimator
 
@@ -187,7 +188,8 @@ def _add_estimator(builder, spec, block_poses_port, cameras):
     try:
         return AddPoseEstimator(builder, scenario=spec.scenario, block_ids=spec.block_ids,
                                 block_size_m=spec.blocks[0].size_m if spec.blocks else 0.0254,
-                                block_poses_port=block_poses_port, cameras=rgb)
+                                block_poses_port=block_poses_port, block_tilts_port=block_tilts_port,
+                                cameras=rgb)
     except ValueError as exc:
         raise InputError(spec.source, "estimator", " ".join(str(exc).split())) from None
 
@@ -250,6 +252,7 @@ def _make_sim_station(spec, *, meshcat, block_cache_dir):
     poses = builder.AddNamedSystem("block_poses", BlockPoses([b.index() for b in bodies]))
     builder.Connect(plant.get_body_poses_output_port(), poses.GetInputPort("body_poses"))
     builder.ExportOutput(poses.GetOutputPort("block_poses"), "block_poses")
+    builder.ExportOutput(poses.GetOutputPort("block_tilts"), "block_tilts")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
@@ -261,7 +264,8 @@ def _make_sim_station(spec, *, meshcat, block_cache_dir):
     for name, config, sensor in cameras:
         builder.ExportOutput(sensor.GetOutputPort("color_image"), f"{name}.rgb_image")
         builder.ExportOutput(sensor.GetOutputPort("depth_image_32f"), f"{name}.depth_image_32f")
-    estimated = _add_estimator(builder, spec, poses.GetOutputPort("block_poses"), cameras)
+    estimated = _add_estimator(builder, spec, poses.GetOutputPort("block_poses"), poses.GetOutputPort("block_tilts"),
+                               cameras)
     builder.ExportOutput(estimated, "estimated_poses")
     if estimated.get_system().HasInputPort("enabled"):
         builder.ExportInput(estimated.get_system().GetInputPort("enabled"), "estimation_enabled")

@@ -113,7 +113,8 @@ class Planner:
                                           random_distance=self.params.random_distance,
                                           greedy_candidates=self.params.greedy_candidates,
                                           clear_probability=self.params.clear_probability,
-                                          greedy_min_gain=self.params.greedy_min_gain)
+                                          greedy_min_gain=self.params.greedy_min_gain,
+                                          disturb_penalty=self.params.disturb_penalty)
         self.compile_time_s: float | None = None
         self._shorten_policy: EpsilonGreedyPolicy | None = None
 
@@ -161,7 +162,8 @@ class Planner:
             self._shorten_policy = EpsilonGreedyPolicy(
                 self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
                 random_distance=self.params.random_distance, greedy_candidates=k,
-                greedy_min_gain=self.params.greedy_min_gain)
+                greedy_min_gain=self.params.greedy_min_gain,
+                disturb_penalty=self.params.disturb_penalty)
         attempt = 0
         while k > 1 and (max_iterations is None or attempt < 4):
             left = research_end - self.clock()

@@ -13,6 +13,12 @@ out of that block's path over d_r and kept if the cost does not rise.
 With ``greedy_min_gain`` g > 0 a greedy push is kept only if it lowers the cost by at least g
 (cost units: weighted length) or brings one more block within tolerance: pushes that gain a
 hair are not executed (0: any decrease, the paper's policy).
+With ``disturb_penalty`` c > 0 a greedy push pays c (cost units) for every block at goal, other
+than the one it targets, that it moves by more than :data:`DISTURB_FRACTION` of that block's goal
+tolerance: it is executed only if it lowers the cost by more than it pays, and of several
+candidates the one with the lowest cost plus penalty is taken. In the surrogate a placed block
+nudged within its tolerance is free; in a real plant the pushes that nudge placed blocks lose
+more of them than they place (``benchmarks/closed_loop.md``). 0: no penalty, the paper's policy.
 :meth:`EpsilonGreedyPolicy.extraction` (ILS kicks, not in the paper) pushes a block not at goal out
 of where it sits, in the direction that disturbs the rest least.
 """
@@ -50,6 +56,11 @@ times the block's longer side (two sides took a turned block out of its letter's
 word-abc8; ``benchmarks/generality.md``)."""
 
 
+DISTURB_FRACTION = 1.0 / 3.0
+"""A greedy push disturbs a block at goal (``disturb_penalty``) when it moves it by more than this
+fraction of the block's goal tolerance (1 mm for Word-IcRa's 3 mm)."""
+
+
 def random_action_probability(i: int, rho0: float) -> float:
     """ILS annealing (Algorithm 2, lines 5-6): rho = rho0 / i, eps = 1 / (1 + exp(1 / rho)),
     the chance of a *random* action at local-search step i (1-based)."""
@@ -62,7 +73,7 @@ class EpsilonGreedyPolicy:
 
     def __init__(self, engine: PushEngine, sampler: PushSampler, *, greedy_distance: float,
                  random_distance: float, greedy_candidates: int = 1, clear_probability: float = 0.0,
-                 greedy_min_gain: float = 0.0):
+                 greedy_min_gain: float = 0.0, disturb_penalty: float = 0.0):
         if int(greedy_candidates) < 1:
             raise ValueError(f"greedy_candidates must be >= 1, got {greedy_candidates!r}")
         self.engine = engine
@@ -78,6 +89,13 @@ class EpsilonGreedyPolicy:
         if not (math.isfinite(float(greedy_min_gain)) and float(greedy_min_gain) >= 0.0):
             raise ValueError(f"greedy_min_gain must be a number >= 0, got {greedy_min_gain!r}")
         self.greedy_min_gain = float(greedy_min_gain)
+        if not (math.isfinite(float(disturb_penalty)) and float(disturb_penalty) >= 0.0):
+            raise ValueError(f"disturb_penalty must be a number >= 0, got {disturb_penalty!r}")
+        self.disturb_penalty = float(disturb_penalty)
+        ga = self.goals.arrays
+        group = ga.block_group
+        # the move past which a block at goal counts as disturbed (free blocks never do)
+        self._disturb_move = np.where(group >= 0, DISTURB_FRACTION * ga.tolerance[np.maximum(group, 0)], np.inf)
         self.samples = 0  # policy steps taken
         self.failed_samples = 0  # no pre-push pose found
         self.reject = None  # optional (state, Push) -> bool: pushes never to execute (e.g. aborted by a robot)
@@ -108,6 +126,9 @@ class EpsilonGreedyPolicy:
             return None
         if steered and not r.cost < cost - 1e-12:
             return None
+        if steered and self.disturb_penalty > 0.0 and not (
+                r.cost + self._penalty(state, at_goal, r.state[None], [push.block])[0] < cost - 1e-12):
+            return None
         if steered and self.greedy_min_gain > 0.0 and not self._worth(state, cost, r.cost, r.state):
             return None
         if clearing and r.cost > cost + 1e-12:
@@ -132,7 +153,7 @@ class EpsilonGreedyPolicy:
                 pushes.append(push)
         if not pushes:
             return None
-        step = self._lowest(state, pushes, greedy=True, below=cost - 1e-12)
+        step = self._lowest(state, pushes, greedy=True, below=cost - 1e-12, at_goal=at_goal)
         if step is not None and self.greedy_min_gain > 0.0 and not self._worth(state, cost, step.cost, step.state):
             return None
         return step
@@ -156,17 +177,29 @@ class EpsilonGreedyPolicy:
             return None
         return self._lowest(state, pushes, greedy=False)
 
+    def _penalty(self, state: np.ndarray, at_goal: np.ndarray, new_states: np.ndarray, targets) -> np.ndarray:
+        """(B,) ``disturb_penalty`` times the blocks at goal in ``state``, other than each push's
+        target, that each of ``new_states`` (B, n, 3) has moved past their disturbance distance."""
+        moved = np.hypot(new_states[:, :, 0] - state[:, 0], new_states[:, :, 1] - state[:, 1]) > self._disturb_move
+        moved &= at_goal
+        moved[np.arange(len(new_states)), np.asarray(targets, dtype=np.int64)] = False
+        return self.disturb_penalty * moved.sum(axis=1)
+
     def _lowest(self, state: np.ndarray, pushes: list[Push], *, greedy: bool,
-                below: float | None = None) -> PlanStep | None:
+                below: float | None = None, at_goal: np.ndarray | None = None) -> PlanStep | None:
         """Of ``pushes``, rolled out from ``state`` as one batch (steered if ``greedy``), the valid
-        one that moves the pusher and leaves the lowest cost (under ``below`` if given), or None."""
+        one that moves the pusher and leaves the lowest cost (under ``below`` if given), or None.
+        Given ``at_goal`` (and a ``disturb_penalty``), the cost plus :meth:`_penalty` is compared."""
         b = self.engine.push_batch(state, np.array([p.start[:2] for p in pushes]),
                                    np.array([p.direction for p in pushes]),
                                    np.array([p.max_distance for p in pushes]), np.full(len(pushes), greedy))
+        score = b.cost
+        if at_goal is not None and self.disturb_penalty > 0.0:
+            score = b.cost + self._penalty(state, at_goal, b.states, [p.block for p in pushes])
         ok = b.valid & (b.distance > 0.0)
         if below is not None:
-            ok &= b.cost < below
+            ok &= score < below
         if not ok.any():
             return None
-        j = int(np.flatnonzero(ok)[np.argmin(b.cost[ok])])
+        j = int(np.flatnonzero(ok)[np.argmin(score[ok])])
         return PlanStep(pushes[j], float(b.distance[j]), np.array(b.states[j]), float(b.cost[j]))

@@ -77,6 +77,8 @@ class ReplanSettings:
       problem's ``planner.prepush_clearance`` (None: the problem's).
     - ``push_offsets``: the planner's ``push_offsets`` (``full`` | ``centre``) instead of the
       problem's (None: the problem's).
+    - ``disturb_penalty``: the planner's ``disturb_penalty`` (cost units) instead of the
+      problem's (None: the problem's).
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
@@ -111,6 +113,7 @@ class ReplanSettings:
     shorten_time_s: float = 1.0
     prepush_clearance: float | None = None
     push_offsets: str | None = None
+    disturb_penalty: float | None = None
     clock: str = "wall"
     greedy_head_steps: int = 0
     replan_at_random: bool = False
@@ -120,6 +123,9 @@ class ReplanSettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0 and not math.isnan(v)):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
+        d = self.disturb_penalty
+        if d is not None and not (isinstance(d, (int, float)) and math.isfinite(d) and d >= 0):
+            raise ValueError(f"disturb_penalty must be a number >= 0 or None, got {d!r}")
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):
@@ -191,6 +197,8 @@ class Replanner:
             params = replace(params, prepush_clearance=float(s.prepush_clearance))
         if s.push_offsets is not None:
             params = replace(params, push_offsets=s.push_offsets)
+        if s.disturb_penalty is not None:
+            params = replace(params, disturb_penalty=float(s.disturb_penalty))
         self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine, params=params,
                                pusher_bounds=s.pusher_bounds, block_margin=s.block_margin, clock=CLOCKS[s.clock])
         self.goals: Goals = self.planner.engine.goals

@@ -143,6 +143,11 @@ class AprilTagPoseEstimator(LeafSystem):
         output.set_value(context.get_abstract_state(self._state_index).get_value())
 
 
+TIPPED_TILT_DEG = 5.0
+"""A block tilted more than this (deg, off lying flat on any face) is tipped: the ground-truth
+estimator with ``block_tilts`` does not see it, as the cameras would not read its tag square."""
+
+
 class GroundTruthPoseEstimator(LeafSystem):
     """The plant's block poses as an estimate (for tests and as a perfect-perception baseline).
 
@@ -151,27 +156,56 @@ class GroundTruthPoseEstimator(LeafSystem):
         name: GroundTruthPoseEstimator
         input_ports:
         - block_poses
+        - block_tilts (with max_tilt_deg)
         output_ports:
         - estimated_poses
 
     ``block_poses``: 3n vector, x_m, y_m, yaw_rad per block in ``block_ids`` order (the station's
     ``block_poses``). ``estimated_poses``: EstimatedPoses with every block seen now at the
-    context time (yaw wrapped to (-pi, pi]).
+    context time (yaw wrapped to (-pi, pi]). With ``max_tilt_deg`` (the station passes
+    :data:`TIPPED_TILT_DEG`), input ``block_tilts`` (n, deg: the station's ``block_tilts``): a block
+    tilted more is not seen now and keeps the pose and time it had when last seen lying flat,
+    remembered every ``period_s``, so that the closed loop treats a tipped block as it does with
+    cameras (``max_unseen_s`` later the run fails, naming it).
     """
 
-    def __init__(self, block_ids: Sequence[int]):
+    def __init__(self, block_ids: Sequence[int], *, max_tilt_deg: float | None = None,
+                 period_s: float = DEFAULT_PERIOD_S):
         super().__init__()
         self._ids = [int(b) for b in block_ids]
         n = len(self._ids)
         self._input = self.DeclareVectorInputPort("block_poses", BasicVector(3 * n))
         initial = EstimatedPoses.never_seen(self._ids)
+        tickets = {self.time_ticket(), self.input_port_ticket(self._input.get_index())}
+        self._tilts = None
+        if max_tilt_deg is not None:
+            if not (math.isfinite(float(max_tilt_deg)) and float(max_tilt_deg) > 0):
+                raise ValueError(f"max_tilt_deg must be a number > 0, got {max_tilt_deg!r}")
+            self._max_tilt_deg = float(max_tilt_deg)
+            self._tilts = self.DeclareVectorInputPort("block_tilts", BasicVector(n))
+            self._memory = self.DeclareAbstractState(AbstractValue.Make(initial))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(float(period_s), 0.0, self._remember)
+            tickets |= {self.input_port_ticket(self._tilts.get_index()), self.abstract_state_ticket(self._memory)}
         self.DeclareAbstractOutputPort("estimated_poses", lambda: AbstractValue.Make(initial), self._calc_output,
-                                       {self.time_ticket(), self.input_port_ticket(self._input.get_index())})
+                                       tickets)
 
-    def _calc_output(self, context, output):
+    def _estimate(self, context) -> EstimatedPoses:
         t = context.get_time()
         poses = np.array(self._input.Eval(context), dtype=float).reshape(-1, 3)
         poses[:, 2] = wrap_angle(poses[:, 2])
         n = len(self._ids)
-        output.set_value(EstimatedPoses(ids=np.array(self._ids, dtype=int), poses=poses,
-                                        last_seen_s=np.full(n, t), seen_now=np.ones(n, dtype=bool), time_s=t))
+        last = np.full(n, t)
+        seen = np.ones(n, dtype=bool)
+        if self._tilts is not None:
+            seen = ~(np.asarray(self._tilts.Eval(context), dtype=float) > self._max_tilt_deg)
+            memory = context.get_abstract_state(self._memory).get_value()
+            poses[~seen] = memory.poses[~seen]
+            last[~seen] = memory.last_seen_s[~seen]
+        return EstimatedPoses(ids=np.array(self._ids, dtype=int), poses=poses, last_seen_s=last, seen_now=seen,
+                              time_s=t)
+
+    def _remember(self, context, state):
+        state.get_mutable_abstract_state(self._memory).set_value(self._estimate(context))
+
+    def _calc_output(self, context, output):
+        output.set_value(self._estimate(context))

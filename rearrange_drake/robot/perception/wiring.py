@@ -7,16 +7,19 @@ from typing import Sequence
 
 from ..scenario import ESTIMATORS
 from .camera_model import CameraModel, camera_model_from_config
-from .estimator import DEFAULT_PERIOD_S, AprilTagPoseEstimator, GroundTruthPoseEstimator
+from .estimator import DEFAULT_PERIOD_S, TIPPED_TILT_DEG, AprilTagPoseEstimator, GroundTruthPoseEstimator
 
 
 def AddPoseEstimator(builder, *, scenario, block_ids: Sequence[int], block_size_m, block_poses_port=None,
-                     cameras: Sequence = (), period_s: float = DEFAULT_PERIOD_S, name: str = "pose_estimator"):
+                     block_tilts_port=None, cameras: Sequence = (), period_s: float = DEFAULT_PERIOD_S,
+                     name: str = "pose_estimator"):
     """Add the estimator named by ``scenario.estimator`` (one of
     :data:`rearrange_drake.robot.scenario.ESTIMATORS`; ``scenario`` may also be that name) to
     ``builder``; returns its ``estimated_poses`` OutputPort.
 
-    ``"ground_truth"``: a ``GroundTruthPoseEstimator`` fed by ``block_poses_port`` (3n vector).
+    ``"ground_truth"``: a ``GroundTruthPoseEstimator`` fed by ``block_poses_port`` (3n vector)
+    and, if given, ``block_tilts_port`` (n, deg): then a block tipped past
+    :data:`~.estimator.TIPPED_TILT_DEG` is not seen, as with cameras.
     ``"apriltag"``: an ``AprilTagPoseEstimator`` over ``cameras``, a list of
     ``(name, CameraConfig or CameraModel, rgb OutputPort)``; a CameraConfig's model comes from the
     config (world-fixed cameras, rendered by Drake), a CameraModel (a real camera's file, e.g. from
@@ -28,8 +31,12 @@ def AddPoseEstimator(builder, *, scenario, block_ids: Sequence[int], block_size_
     if kind == "ground_truth":
         if block_poses_port is None:
             raise ValueError("estimator 'ground_truth' needs block_poses_port")
-        system = builder.AddNamedSystem(name, GroundTruthPoseEstimator(block_ids))
-        builder.Connect(block_poses_port, system.get_input_port())
+        tilts = block_tilts_port is not None
+        system = builder.AddNamedSystem(name, GroundTruthPoseEstimator(
+            block_ids, max_tilt_deg=TIPPED_TILT_DEG if tilts else None, period_s=period_s))
+        builder.Connect(block_poses_port, system.GetInputPort("block_poses"))
+        if tilts:
+            builder.Connect(block_tilts_port, system.GetInputPort("block_tilts"))
         return system.GetOutputPort("estimated_poses")
     if kind == "apriltag":
         if not cameras:

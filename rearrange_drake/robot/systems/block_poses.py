@@ -1,7 +1,8 @@
 """BlockPoses: the blocks' planar poses (x, y, yaw) picked out of a MultibodyPlant's body poses.
 
 The station exports it as ``block_poses``, the ground truth that the planner's state, the
-ground-truth estimator and the benchmarks read.
+ground-truth estimator and the benchmarks read, and ``block_tilts``, which the ground-truth
+estimator reads to treat a tipped block as the cameras would (not seen).
 """
 
 from __future__ import annotations
@@ -24,10 +25,13 @@ class BlockPoses(LeafSystem):
         - body_poses
         output_ports:
         - block_poses
+        - block_tilts
 
     ``body_poses``: a MultibodyPlant's ``body_poses`` output (list of RigidTransform, indexed
     by BodyIndex). ``block_poses``: 3n vector, for body k of ``body_indices`` the world x (m),
-    y (m) and yaw (rad, about world z, in (-pi, pi]) of its frame.
+    y (m) and yaw (rad, about world z, in (-pi, pi]) of its frame. ``block_tilts``: n vector,
+    the tilt (deg) of each block, the angle between world z and the nearest of its axes (0 when
+    it lies flat on any face, so a cube rolled onto a side is not tilted).
     """
 
     def __init__(self, body_indices: Sequence[int]):
@@ -35,6 +39,8 @@ class BlockPoses(LeafSystem):
         self._indices = [int(i) for i in body_indices]
         self._body_poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorOutputPort("block_poses", BasicVector(3 * len(self._indices)), self._calc_block_poses,
+                                     {self.input_port_ticket(self._body_poses.get_index())})
+        self.DeclareVectorOutputPort("block_tilts", BasicVector(len(self._indices)), self._calc_block_tilts,
                                      {self.input_port_ticket(self._body_poses.get_index())})
 
     def _calc_block_poses(self, context, output):
@@ -46,6 +52,9 @@ class BlockPoses(LeafSystem):
             p = X.translation()
             out[3 * k:3 * k + 3] = (p[0], p[1], np.arctan2(R[1, 0], R[0, 0]))
         output.SetFromVector(out)
+
+    def _calc_block_tilts(self, context, output):
+        output.SetFromVector(self.heights_and_tilts(context)[:, 1])
 
     def heights_and_tilts(self, context) -> np.ndarray:
         """(n, 3): for each block its frame's height above the world origin (m), its tilt (deg):

@@ -36,6 +36,8 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           prepush_clearance=(None if config.prepush_clearance_m is None
                                              else config.prepush_clearance_m / mpu),
                           push_offsets=config.push_offsets,
+                          disturb_penalty=(None if config.disturb_penalty_m is None
+                                           else config.disturb_penalty_m / mpu),
                           clock=resolved_planning_clock(config, hardware=hardware),
                           greedy_head_steps=config.greedy_head_steps, replan_at_random=config.replan_at_random)
 
