@@ -537,7 +537,9 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "planned: before `planning_clock: cpu`, `greedy_head_steps` and `replan_at_random`). The `closed` rows "
          "of Singulate-33, Separate-25, Character and Sorting-24: commit b57a0d6 (2026-12-23 23:26 to 2026-12-24 "
          "01:19 UTC, one worker; the stall changes of the next commit act only after a stalled replan, and none of "
-         "these runs ended on a stall); Sorting-100: with those changes. Rows `earlier-...` (and the open-loop "
+         "these runs ended on a stall); Sorting-100: with those changes. The `closed, apriltag-noise` rows: commit "
+         "4a73067 (2026-12-24 02:09 to 03:26 UTC, one worker, beside a Drake run and other planar runs; CPU-second "
+         "budgets). Rows `earlier-...` (and the open-loop "
          "rows, and the two variant tables below): runs made with the code of 2026-12-16 13:00-15:00 UTC "
          "(no `goal_margin_m`, no plan shortening, no confirmation, the paper's sampler), kept for "
          "comparison.", "",
