@@ -510,7 +510,8 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "at TERMINAL), with the closed loop's pusher region (workspace + `pusher_margin_m` = 4 cm, within the "
          "table), replayed push by push with `PlanPlayer`. Closed loop: `RearrangementPlanner` with the default "
          "`ClosedLoopConfig` (deviation 2 mm / 0.2 rad, repair on, first plan at the problem's time limit, "
-         "replans 3 s, 3 stalled replans fail the run, caps 2000 pushes and 1800 simulated s).",
+         "replans 3 s, 3 stalled replans fail the run (the default is 5 since the Word-IcRa run of 2026-12-24 "
+         "that stalled at 31/32; every row here ran with 3), caps 2000 pushes and 1800 simulated s).",
          "- Success: the world's TRUE final state is TERMINAL (`Goals(task).is_terminal`) and, closed loop, "
          "the loop ended solved (it stops at the first TERMINAL observation, confirmed by the average of the "
          "next second's estimates except in the no-confirm rows; a run stopped by a cap is not a success even "

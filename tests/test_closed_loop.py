@@ -335,7 +335,7 @@ def test_replans_after_a_stall_get_a_growing_budget_up_to_the_first_plans(growth
     problem = task.problem
     settings = replan_settings(ClosedLoopConfig(), meters_per_unit=problem.units.meters_per_unit, problem=problem,
                                table_xy_bounds_m=table_bounds_m(problem))
-    assert settings.stall_budget_growth == 2.0  # the closed loop's default
+    assert settings.stall_budget_growth == 2.0 and settings.max_stalled_replans == 5  # the closed loop's defaults
 
 
 @pytest.mark.parametrize("repair", [True, False])

@@ -53,9 +53,10 @@ class ClosedLoopConfig:
       ``replan_time_s``: budget of each replan; ``max_iterations``: a cap on policy steps per plan
       (None: none), which makes runs repeatable for a seed when the budgets do not end a search first.
     - ``max_stalled_replans``: replans in a row that find no plan lowering the cost or reaching
-      TERMINAL before the run fails;
+      TERMINAL before the run fails (5: a Word-IcRa run stalled at 31/32 with 3, where plans of
+      2-14 CPU s from its last state reach TERMINAL, ``benchmarks/closed_loop.md``);
       ``stall_budget_growth``: each replan after a stalled one gets this many times the budget of
-      the one before, up to the first plan's (2: 3, 6, 12 s; 1: ``replan_time_s`` every time).
+      the one before, up to the first plan's (2: 3, 6, 12, 24, 48 s; 1: ``replan_time_s`` every time).
       Simulated time stands still while the planner plans, so a harder state costs wall time only.
     - ``block_margin_m``: planned pushes keep blocks this far inside the planner's block region,
       a margin against the surrogate's per-push error.
@@ -140,7 +141,7 @@ class ClosedLoopConfig:
     first_plan_time_s: Optional[float] = None
     replan_time_s: float = 3.0
     max_iterations: Optional[int] = None
-    max_stalled_replans: int = 3
+    max_stalled_replans: int = 5
     stall_budget_growth: float = 2.0
     block_margin_m: float = 0.0
     pusher_margin_m: float = 0.04

@@ -156,13 +156,13 @@ class GroundTruthPoseEstimator(LeafSystem):
         name: GroundTruthPoseEstimator
         input_ports:
         - block_poses
-        - block_tilts (with max_tilt_deg)
+        - block_tilts
         output_ports:
         - estimated_poses
 
     ``block_poses``: 3n vector, x_m, y_m, yaw_rad per block in ``block_ids`` order (the station's
     ``block_poses``). ``estimated_poses``: EstimatedPoses with every block seen now at the
-    context time (yaw wrapped to (-pi, pi]). With ``max_tilt_deg`` (the station passes
+    context time (yaw wrapped to (-pi, pi]). Only with ``max_tilt_deg`` (the station passes
     :data:`TIPPED_TILT_DEG`), input ``block_tilts`` (n, deg: the station's ``block_tilts``): a block
     tilted more is not seen now and keeps the pose and time it had when last seen lying flat,
     remembered every ``period_s``, so that the closed loop treats a tipped block as it does with
