@@ -302,7 +302,7 @@ def cmd_disturbances(args) -> int:
 
     from rearrange_drake.core.goals import Goals
     from rearrange_drake.core.planning.planner import set_regions
-    from rearrange_drake.core.planning.policy import DISTURB_FRACTION
+    from rearrange_drake.core.planning.policy import DISTURB_FRACTION, disturbance_distances
     from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.core.surrogate.registry import make_engine
 
@@ -314,8 +314,7 @@ def cmd_disturbances(args) -> int:
         engine = make_engine("quasistatic", task, block_region="workspace")
         anywhere = (-1e9, 1e9, -1e9, 1e9)  # the logged push as it was sent: no region caps it
         set_regions(engine, pusher_bounds=anywhere, block_bounds=anywhere)
-        ga = goals.arrays
-        move = np.where(ga.block_group >= 0, DISTURB_FRACTION * ga.tolerance[np.maximum(ga.block_group, 0)], np.inf)
+        move = disturbance_distances(goals.arrays)
         for p in log["pushes"]:
             if p.get("before") is None or p.get("observed") is None or p.get("fault"):
                 continue

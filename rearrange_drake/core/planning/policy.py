@@ -61,6 +61,14 @@ DISTURB_FRACTION = 1.0 / 3.0
 fraction of the block's goal tolerance (1 mm for Word-IcRa's 3 mm)."""
 
 
+def disturbance_distances(goal_arrays) -> np.ndarray:
+    """(n,) how far each block at goal may be moved before a greedy push counts as disturbing it
+    (``disturb_penalty``): :data:`DISTURB_FRACTION` of its goal's tolerance; inf for blocks
+    without a goal."""
+    group = goal_arrays.block_group
+    return np.where(group >= 0, DISTURB_FRACTION * goal_arrays.tolerance[np.maximum(group, 0)], np.inf)
+
+
 def random_action_probability(i: int, rho0: float) -> float:
     """ILS annealing (Algorithm 2, lines 5-6): rho = rho0 / i, eps = 1 / (1 + exp(1 / rho)),
     the chance of a *random* action at local-search step i (1-based)."""
@@ -92,10 +100,7 @@ class EpsilonGreedyPolicy:
         if not (math.isfinite(float(disturb_penalty)) and float(disturb_penalty) >= 0.0):
             raise ValueError(f"disturb_penalty must be a number >= 0, got {disturb_penalty!r}")
         self.disturb_penalty = float(disturb_penalty)
-        ga = self.goals.arrays
-        group = ga.block_group
-        # the move past which a block at goal counts as disturbed (free blocks never do)
-        self._disturb_move = np.where(group >= 0, DISTURB_FRACTION * ga.tolerance[np.maximum(group, 0)], np.inf)
+        self._disturb_move = disturbance_distances(self.goals.arrays)
         self.samples = 0  # policy steps taken
         self.failed_samples = 0  # no pre-push pose found
         self.reject = None  # optional (state, Push) -> bool: pushes never to execute (e.g. aborted by a robot)

@@ -35,7 +35,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..goals import Goals
-from ..problem import PUSH_OFFSETS, Task
+from ..problem import PUSH_OFFSETS, Task, check_planner_value
 from .actions import Push
 from .forbidden import Forbidden, pose_errors
 from .planner import Planner
@@ -123,9 +123,11 @@ class ReplanSettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0 and not math.isnan(v)):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
-        d = self.disturb_penalty
-        if d is not None and not (isinstance(d, (int, float)) and math.isfinite(d) and d >= 0):
-            raise ValueError(f"disturb_penalty must be a number >= 0 or None, got {d!r}")
+        if self.disturb_penalty is not None:
+            try:
+                check_planner_value("disturb_penalty", self.disturb_penalty)
+            except ValueError as exc:
+                raise ValueError(f"disturb_penalty {exc} (or None)") from None
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):
