@@ -264,6 +264,19 @@ def test_a_stalled_search_with_kicks_returns_its_best_plan():
     assert out.cost <= min(c for _, c, _, _ in out.trace) + 1e-9
 
 
+def test_the_mixed_kicks_dig_sort_2_unevens_buried_block_out():
+    # seed 2 stalled at 21/22 in the suite campaign: the last blue block buried two deep in the red
+    # cluster; the file now sets the words' mixed kicks (benchmarks/generality.md)
+    problem = load_problem(str(SUITE / "sort-2-uneven.yaml"))
+    assert (problem.planner.kick_after_steps, problem.planner.kick_move) == (2000, "mixed")
+    out = {}
+    for kicks in (0, 2000):
+        params = replace(problem.planner, kick_after_steps=kicks, shorten_time_s=0.0)
+        out[kicks] = Planner(problem.make_task(2), params=params).plan(seed=2, time_limit_s=600, max_iterations=7000)
+    assert not out[0].solved and out[0].objects_at_goal == 21
+    assert out[2000].solved
+
+
 def test_kick_after_steps_is_checked():
     with pytest.raises(ProblemError, match="kick_after_steps"):
         _free_block_problem_with(kick_after_steps=-1)

@@ -108,7 +108,10 @@ def singulate() -> dict[str, dict]:
                {"blocks": {"nearest_to": [-12, -12]}, "type": "euclidean", "points": [[-14, -14, 0]],
                 "weights": [1, 1, 0], "tolerance": 0.5},
                _rest_to_quadrants(10.0, [[-8.0, 8.0, 0.0], [8.0, -8.0, 0.0]])],
-        planner=_planner(90, random_distance=8))
+        # random kicks after 3000 steps without progress: a block waiting outside a region its
+        # nearest blocks filled gets a branch whatever it costs (benchmarks/generality.md, "Kicks
+        # for the walled-in blocks": 19/20 on seeds 0-19 against 16/20; seed 5 still stalls)
+        planner=_planner(90, random_distance=8, kick_after_steps=3000, kick_move="random"))
     return out
 
 
@@ -141,8 +144,9 @@ def reposition() -> dict[str, dict]:
         goals=[{"blocks": {"ids": [0, 1, 2, 3, 4]}, "type": "euclidean", "points": pts5, "weights": [1, 1, 0],
                 "tolerance": 0.3}],
         # clearing steps (benchmarks/generality.md): greedy pushes otherwise herd the free blocks
-        # into walls around the goals; seeds 0-9 at 120,000 policy steps: 9/10 solved against 6/10
-        planner=_planner(90, clear_probability=0.1))
+        # into walls around the goals; seeds 0-9 at 120,000 policy steps: 9/10 solved against 6/10;
+        # with the words' mixed kicks as well, 10/10 at the 90 s limit ("Kicks for the walled-in blocks")
+        planner=_planner(90, clear_probability=0.1, kick_after_steps=2000, kick_move="mixed"))
     out["reposition-1-aligned"] = _base(
         "reposition-1-aligned", "Move block 0 to the centre, aligned (yaw 0, weights [1, 1, 5], tolerance 0.2), "
                                 "among 29 free blocks",
@@ -157,7 +161,10 @@ def reposition() -> dict[str, dict]:
         goals=[{"blocks": {"ids": [0, 1, 2]}, "type": "euclidean",
                 "points": [[0.0, 0.0, 0.0], [-8.0, 6.0, 0.0], [8.0, -6.0, 0.0]], "weights": [1, 1, 0],
                 "tolerance": 0.5}],
-        planner=_planner(60))
+        # random kicks after 3000 steps without progress (benchmarks/generality.md, "Kicks for the
+        # walled-in blocks"): seed 7's goal cell is held by a free block walled in by free blocks,
+        # which no greedy or random push opens; 10/10 against 9/10 on seeds 0-9
+        planner=_planner(60, kick_after_steps=3000, kick_move="random"))
     return out
 
 
@@ -186,7 +193,9 @@ def sort() -> dict[str, dict]:
     out["sort-2-uneven"] = _base(
         "sort-2-uneven", "Sort 16 red and 6 blue blocks: red to a large region on the left, blue to a small one on the right",
         size=48, blocks=_classes([16, 6]), goals=_sort_goals([(-8.0, 0.0), (14.0, 0.0)], [13.0, 7.0]),
-        planner=_planner(60))
+        # the words' mixed kicks: seed 2's last blue block is buried two deep in the red cluster,
+        # and only a kick takes it out (benchmarks/generality.md: 10/10 against 9/10 on seeds 0-9)
+        planner=_planner(60, kick_after_steps=2000, kick_move="mixed"))
     out["sort-3-uneven"] = _base(
         "sort-3-uneven", "Sort 12, 8 and 4 blocks into three regions sized to their counts",
         size=48, blocks=_classes([12, 8, 4]), goals=_sort_goals([(-10.0, 6.0), (12.0, 10.0), (8.0, -13.0)],

@@ -39,3 +39,5 @@ planner:
   greedy_probability: 0.85
   rho0: 1.7
   time_limit_s: 60
+  kick_after_steps: 3000
+  kick_move: random

@@ -40,3 +40,5 @@ planner:
   rho0: 1.7
   time_limit_s: 90
   clear_probability: 0.1
+  kick_after_steps: 2000
+  kick_move: mixed

@@ -51,3 +51,5 @@ planner:
   greedy_probability: 0.85
   rho0: 1.7
   time_limit_s: 90
+  kick_after_steps: 3000
+  kick_move: random
