@@ -96,6 +96,9 @@ VARIANTS = {
     # default since 2026-12-23), and the default before it: random pushes followed as planned
     "replan-at-random": {"replan_at_random": True},
     "follow-random": {"replan_at_random": False},
+    # a letter's own block in one of its holes is not pushed out first (the problem's
+    # clear_holes, false in the paper's files): the default before 2026-12-24
+    "clear-holes-off": {"clear_holes": False},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00
@@ -536,9 +539,13 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "the default and apriltag-noise settings run with the code of 2026-12-16 22:45 to 2026-12-17 01:45 UTC (wall-clock "
          "planning budgets; plans that start with the annealing's random pushes, and random pushes followed as "
          "planned: before `planning_clock: cpu`, `greedy_head_steps` and `replan_at_random`). The `closed` rows "
-         "of Singulate-33, Separate-25, Character and Sorting-24: commit b57a0d6 (2026-12-23 23:26 to 2026-12-24 "
+         "of Singulate-33, Separate-25 and Sorting-24: commit b57a0d6 (2026-12-23 23:26 to 2026-12-24 "
          "01:19 UTC, one worker; the stall changes of the next commit act only after a stalled replan, and none of "
-         "these runs ended on a stall); Sorting-100: with those changes. The `closed, apriltag-noise` rows: commit "
+         "these runs ended on a stall); Sorting-100: with those changes. Character's `closed` row: the default "
+         "`clear_holes: true` (a letter's own block in one of its holes is pushed out first), 2026-12-24 05:14 to "
+         "05:39 UTC, one worker beside a Drake run, from a copy of the tree at e112285 whose planner default set "
+         "`clear_holes` (the same search); its `clear-holes-off` row: the same default runs of commit b57a0d6, "
+         "made before the closed loop set `clear_holes`. The `closed, apriltag-noise` rows: commit "
          "4a73067 (2026-12-24 02:09 to 03:26 UTC, one worker, beside a Drake run and other planar runs; CPU-second "
          "budgets). Rows `earlier-...` (and the open-loop "
          "rows, and the two variant tables below): runs made with the code of 2026-12-16 13:00-15:00 UTC "
@@ -549,7 +556,8 @@ def planar_section(records: list[dict], out_path: Path) -> list[str]:
          "median simulated (s) |",
          "|---|---|---|---|---|---|---|---|---|---|"]
     for p in problems:
-        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "default-2026-12-16"),
+        for mode, variant in (("open", "default"), ("closed", "default"), ("closed", "clear-holes-off"),
+                              ("closed", "default-2026-12-16"),
                               ("closed", "observe-0.5"),
                               ("closed", "tight-trigger"),
                               ("closed", "earlier-default"), ("closed", "no-confirm"), ("closed", "apriltag-noise"),

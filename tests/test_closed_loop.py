@@ -626,6 +626,28 @@ def test_the_closed_loop_can_penalise_disturbing_placed_blocks_whatever_the_prob
         ReplanSettings(disturb_penalty=float("nan"))
 
 
+def test_the_closed_loop_clears_letters_holes_unless_told_to_follow_the_problem():
+    from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    task = fixed_problem(POSES).make_task(0)
+    assert task.problem.planner.clear_holes is False
+    assert Replanner(task, ReplanSettings()).planner.sampler.holes is False  # the problem's
+
+    def settings(**kw):
+        return replan_settings(ClosedLoopConfig(**kw), meters_per_unit=0.00635, problem=task.problem,
+                               table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+
+    assert settings().clear_holes is True  # the closed loop's default
+    assert Replanner(task, settings()).planner.sampler.holes is True
+    assert Replanner(task, settings(clear_holes=None)).planner.sampler.holes is False
+    assert Replanner(task, settings(clear_holes=False)).planner.sampler.holes is False
+    assert closed_loop_errors(ClosedLoopConfig(clear_holes="yes")) == [
+        ("clear_holes", "must be true or false (or unset), got 'yes'")]
+    with pytest.raises(ValueError, match="clear_holes"):
+        ReplanSettings(clear_holes=1.5)
+
+
 def test_the_closed_loop_can_sample_centred_pushes_whatever_the_problem_says():
     from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
     from rearrange_drake.robot.systems.rearrangement_planner import replan_settings

@@ -136,6 +136,7 @@ def test_the_spec_task_is_seeded_or_given():
     ("table: {size_m: [1, 1]}", "table.size_m", "3 values"),
     ("block: {mass_kg: heavy}", "block.mass_kg", "heavy"),
     ("plant_config: {time_stp: 0.1}", "plant_config", "time_stp"),
+    ("closed_loop: {clear_holes: maybe}", "closed_loop.clear_holes", "maybe"),
 ])
 def test_bad_scenarios_give_one_line_errors(tmp_path, text, key, fragment):
     path = tmp_path / "bad.yaml"

@@ -78,6 +78,12 @@ class ClosedLoopConfig:
       placed block it moves by more than a third of its tolerance, so that plans place blocks
       without nudging the placed ones, which a real plant turns into losses the surrogate does
       not predict (``benchmarks/closed_loop.md``).
+    - ``clear_holes``: the planner's ``clear_holes`` instead of the problem's (None: the
+      problem's). True (the default): a letter's own block in one of its holes is pushed out
+      first while the letter's other blocks wait, so that the letter does not close around it
+      (closed-loop runs on letters ended that way: Character N seed 13 in the planar proxy, a
+      Word-IcRa run at 31/32 in Drake; the proxy's 20 Character runs solved 20 with it, 18
+      without: ``benchmarks/closed_loop.md``). No effect on problems without letter-like goals.
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
@@ -150,6 +156,7 @@ class ClosedLoopConfig:
     prepush_clearance_m: Optional[float] = None
     push_offsets: Optional[str] = None
     disturb_penalty_m: Optional[float] = None
+    clear_holes: Optional[bool] = True
     planning_clock: Optional[str] = None
     greedy_head_steps: int = 3
     replan_at_random: bool = True
@@ -198,6 +205,8 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("first_estimate_timeout_s")
     nonneg("max_unseen_s", positive=True)
     nonneg("period_s", positive=True)
+    if config.clear_holes not in (None, True, False):
+        out.append(("clear_holes", f"must be true or false (or unset), got {config.clear_holes!r}"))
     if config.push_offsets not in (None,) + PUSH_OFFSETS:
         out.append(("push_offsets", f"must be one of {', '.join(PUSH_OFFSETS)} (or unset), got {config.push_offsets!r}"))
     if config.planning_clock not in (None, "cpu", "wall"):

@@ -79,6 +79,8 @@ class ReplanSettings:
       problem's (None: the problem's).
     - ``disturb_penalty``: the planner's ``disturb_penalty`` (cost units) instead of the
       problem's (None: the problem's).
+    - ``clear_holes``: the planner's ``clear_holes`` instead of the problem's (None: the
+      problem's).
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
@@ -114,6 +116,7 @@ class ReplanSettings:
     prepush_clearance: float | None = None
     push_offsets: str | None = None
     disturb_penalty: float | None = None
+    clear_holes: bool | None = None
     clock: str = "wall"
     greedy_head_steps: int = 0
     replan_at_random: bool = False
@@ -128,6 +131,8 @@ class ReplanSettings:
                 check_planner_value("disturb_penalty", self.disturb_penalty)
             except ValueError as exc:
                 raise ValueError(f"disturb_penalty {exc} (or None)") from None
+        if self.clear_holes not in (None, True, False):
+            raise ValueError(f"clear_holes must be true, false or None, got {self.clear_holes!r}")
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):
@@ -201,6 +206,8 @@ class Replanner:
             params = replace(params, push_offsets=s.push_offsets)
         if s.disturb_penalty is not None:
             params = replace(params, disturb_penalty=float(s.disturb_penalty))
+        if s.clear_holes is not None:
+            params = replace(params, clear_holes=bool(s.clear_holes))
         self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine, params=params,
                                pusher_bounds=s.pusher_bounds, block_margin=s.block_margin, clock=CLOCKS[s.clock])
         self.goals: Goals = self.planner.engine.goals
