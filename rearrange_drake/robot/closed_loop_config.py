@@ -82,7 +82,7 @@ class ClosedLoopConfig:
       problem's). True (the default): a letter's own block in one of its holes is pushed out
       first while the letter's other blocks wait, so that the letter does not close around it
       (closed-loop runs on letters ended that way: Character N seed 13 in the planar proxy, a
-      Word-IcRa run at 31/32 in Drake; the proxy's 20 Character runs solved 20 with it, 18
+      Word-IcRa run at 31/32 in Drake; the proxy's Character runs: 32/33 with it, 37/40
       without: ``benchmarks/closed_loop.md``). No effect on problems without letter-like goals.
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
