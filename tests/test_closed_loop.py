@@ -643,9 +643,14 @@ def test_the_closed_loop_clears_letters_holes_unless_told_to_follow_the_problem(
     assert Replanner(task, settings(clear_holes=None)).planner.sampler.holes is False
     assert Replanner(task, settings(clear_holes=False)).planner.sampler.holes is False
     assert closed_loop_errors(ClosedLoopConfig(clear_holes="yes")) == [
-        ("clear_holes", "must be true or false (or unset), got 'yes'")]
+        ("clear_holes", "must be true or false, got 'yes' (or unset)")]
     with pytest.raises(ValueError, match="clear_holes"):
         ReplanSettings(clear_holes=1.5)
+    # every planner override is checked by the problem files' own rule
+    with pytest.raises(ValueError, match="push_offsets must be one of full, centre"):
+        ReplanSettings(push_offsets="corner")
+    with pytest.raises(ValueError, match="prepush_clearance must be a number >= 0"):
+        ReplanSettings(prepush_clearance=-1.0)
 
 
 def test_the_closed_loop_can_sample_centred_pushes_whatever_the_problem_says():
@@ -660,7 +665,7 @@ def test_the_closed_loop_can_sample_centred_pushes_whatever_the_problem_says():
     assert settings.push_offsets == "centre"
     assert Replanner(task, settings).planner.sampler.centred
     assert closed_loop_errors(ClosedLoopConfig(push_offsets="corner")) == [
-        ("push_offsets", "must be one of full, centre (or unset), got 'corner'")]
+        ("push_offsets", "must be one of full, centre, got 'corner' (or unset)")]
 
 
 # --------------------------------------------------------------------------- the Drake diagram

@@ -15,7 +15,7 @@ import math
 from typing import Optional
 
 from ..core.planning import ALGORITHMS
-from ..core.problem import PUSH_OFFSETS
+from ..core.problem import check_planner_value
 
 
 HARDWARE_OBSERVE_S = 0.5
@@ -205,10 +205,13 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("first_estimate_timeout_s")
     nonneg("max_unseen_s", positive=True)
     nonneg("period_s", positive=True)
-    if config.clear_holes not in (None, True, False):
-        out.append(("clear_holes", f"must be true or false (or unset), got {config.clear_holes!r}"))
-    if config.push_offsets not in (None,) + PUSH_OFFSETS:
-        out.append(("push_offsets", f"must be one of {', '.join(PUSH_OFFSETS)} (or unset), got {config.push_offsets!r}"))
+    for name in ("push_offsets", "clear_holes"):  # the planner's own parameters, under their own names
+        value = getattr(config, name)
+        if value is not None:
+            try:
+                check_planner_value(name, value)
+            except ValueError as exc:
+                out.append((name, f"{exc} (or unset)"))
     if config.planning_clock not in (None, "cpu", "wall"):
         out.append(("planning_clock", f"must be cpu or wall (or unset), got {config.planning_clock!r}"))
     if not (isinstance(config.greedy_head_steps, int) and config.greedy_head_steps >= 0):

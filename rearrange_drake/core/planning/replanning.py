@@ -35,7 +35,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..goals import Goals
-from ..problem import PUSH_OFFSETS, Task, check_planner_value
+from ..problem import Task, check_planner_value
 from .actions import Push
 from .forbidden import Forbidden, pose_errors
 from .planner import Planner
@@ -44,6 +44,11 @@ from .shorten import resimulate
 
 DECISIONS = ("follow", "repair", "replan", "solved", "failed")
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+
+
+PLANNER_OVERRIDES = ("prepush_clearance", "push_offsets", "disturb_penalty", "clear_holes")
+"""The :class:`ReplanSettings` fields that, when not None, replace the problem's planner parameter of
+the same name (each checked by :func:`~rearrange_drake.core.problem.check_planner_value`)."""
 
 
 @dataclass(frozen=True)
@@ -126,24 +131,25 @@ class ReplanSettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0 and not math.isnan(v)):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
-        if self.disturb_penalty is not None:
+        for name, value in self.planner_overrides().items():
             try:
-                check_planner_value("disturb_penalty", self.disturb_penalty)
+                check_planner_value(name, value)
             except ValueError as exc:
-                raise ValueError(f"disturb_penalty {exc} (or None)") from None
-        if self.clear_holes not in (None, True, False):
-            raise ValueError(f"clear_holes must be true, false or None, got {self.clear_holes!r}")
+                raise ValueError(f"{name} {exc} (or None)") from None
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):
             raise ValueError(f"greedy_head_steps must be an integer >= 0, got {self.greedy_head_steps!r}")
-        if self.push_offsets not in (None,) + PUSH_OFFSETS:
-            raise ValueError(f"push_offsets must be one of {', '.join(PUSH_OFFSETS)} or None, got {self.push_offsets!r}")
         if self.max_stalled_replans < 1:
             raise ValueError(f"max_stalled_replans must be >= 1, got {self.max_stalled_replans}")
         g = self.stall_budget_growth
         if not (isinstance(g, (int, float)) and math.isfinite(g) and g >= 1):
             raise ValueError(f"stall_budget_growth must be a number >= 1, got {g!r}")
+
+    def planner_overrides(self) -> dict:
+        """The planner parameters (:data:`PLANNER_OVERRIDES`) set here, by name, to replace the
+        problem's."""
+        return {name: getattr(self, name) for name in PLANNER_OVERRIDES if getattr(self, name) is not None}
 
 
 @dataclass(frozen=True)
@@ -199,15 +205,7 @@ class Replanner:
         s = self.settings
         self.task = tightened(task, s.goal_margin)
         self.seed = int(seed)
-        params = self.task.problem.planner
-        if s.prepush_clearance is not None:
-            params = replace(params, prepush_clearance=float(s.prepush_clearance))
-        if s.push_offsets is not None:
-            params = replace(params, push_offsets=s.push_offsets)
-        if s.disturb_penalty is not None:
-            params = replace(params, disturb_penalty=float(s.disturb_penalty))
-        if s.clear_holes is not None:
-            params = replace(params, clear_holes=bool(s.clear_holes))
+        params = replace(self.task.problem.planner, **s.planner_overrides())
         self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine, params=params,
                                pusher_bounds=s.pusher_bounds, block_margin=s.block_margin, clock=CLOCKS[s.clock])
         self.goals: Goals = self.planner.engine.goals
