@@ -99,6 +99,9 @@ VARIANTS = {
     # a letter's own block in one of its holes is not pushed out first (the problem's
     # clear_holes, false in the paper's files): the default before 2026-12-24
     "clear-holes-off": {"clear_holes": False},
+    # greedy pushes of at most 40 mm (in Drake, Word-IcRa's greedy pushes of 50 mm or more lost
+    # more blocks than they placed)
+    "greedy-40mm": {"greedy_distance_m": 0.04},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00

@@ -14,6 +14,7 @@ Two runs at a time by default (one per core). Example, from the repository root:
         --png benchmarks/results/closed_loop_renders/word-icra-apriltag-0.png
     python benchmarks/closed_loop_drake.py progress benchmarks/results/closed_loop_drake_runs/word-icra-apriltag-*.json
     python benchmarks/closed_loop_drake.py disturbances benchmarks/results/closed_loop_drake_runs/word-icra-ground_truth-2.json
+    python benchmarks/closed_loop_drake.py lengths benchmarks/results/closed_loop_drake_runs/word-icra-*-2*.json
 
 The report compares with the paper's Table IV (real robot, epsilon-greedy, 30-minute cap:
 Sorting-32 5/5, Word-IcRa 3/5).
@@ -211,6 +212,41 @@ def cmd_progress(args) -> int:
     return 0
 
 
+LENGTH_BINS = (0.0, 10.0, 20.0, 35.0, 50.0, 70.0, 90.0, 101.0)
+
+
+def cmd_lengths(args) -> int:
+    """Greedy and random pushes of all the logs together by the distance the pusher travelled
+    (problem units; the bins are ``--bins``): pushes, the largest block position error against
+    the prediction (median and 90th percentile, mm), and the blocks they brought into and took
+    out of their goals (logs that name them: ``gained`` / ``lost``). ``--by-kind`` splits the
+    greedy pushes into those followed from a plan and those sent by a replan or a repair."""
+    rows = []
+    for path in args.logs:
+        for p in json.loads(Path(path).read_text()).get("pushes", []):
+            if (p.get("fault") or p.get("distance") is None or p.get("prediction_error_max_mm") is None
+                    or not isinstance(p.get("lost"), list)):
+                continue
+            group = "greedy" if p.get("greedy") else "random"
+            if args.by_kind and p.get("greedy"):
+                group += ", followed" if p.get("kind") == "follow" else ", after a replan or repair"
+            rows.append((group, float(p["distance"]), float(p["prediction_error_max_mm"]),
+                         len(p["gained"]), len(p["lost"])))
+    print("| pushes | distance (units) | count | largest error median / p90 (mm) | gained | lost | net per push |")
+    print("|---|---|---|---|---|---|---|")
+    for group in sorted({r[0] for r in rows}):
+        for lo, hi in zip(args.bins[:-1], args.bins[1:]):
+            sel = [r for r in rows if r[0] == group and lo <= r[1] < hi]
+            if not sel:
+                continue
+            err = sorted(r[2] for r in sel)
+            gained, lost = sum(r[3] for r in sel), sum(r[4] for r in sel)
+            p90 = err[min(len(err) - 1, int(0.9 * len(err)))]
+            print(f"| {group} | {lo:g}-{hi:g} | {len(sel)} | {err[len(err) // 2]:.1f} / {p90:.1f} | {gained} | {lost} | "
+                  f"{(gained - lost) / len(sel):+.3f} |")
+    return 0
+
+
 SWEEP_CLASSES = ("engaged", "grazed", "near miss", "clear")
 
 
@@ -377,6 +413,12 @@ def main(argv=None) -> int:
     q.add_argument("logs", nargs="+")
     q.add_argument("--first", type=int, default=0, help="only each log's first N pushes (0: all)")
     q.set_defaults(func=cmd_progress)
+    n = sub.add_parser("lengths", help="pushes by the distance travelled: prediction error, blocks gained and lost")
+    n.add_argument("logs", nargs="+")
+    n.add_argument("--bins", type=lambda t: [float(v) for v in t.split(",")], default=list(LENGTH_BINS),
+                   help="bin edges of the distance travelled (problem units, comma-separated)")
+    n.add_argument("--by-kind", action="store_true", help="split greedy pushes into followed and replanned")
+    n.set_defaults(func=cmd_lengths)
     w = sub.add_parser("losses", help="blocks at goal lost, by how the pusher's sweep met them and whether the "
                                       "prediction moved them (logs with --log-states)")
     w.add_argument("logs", nargs="+")

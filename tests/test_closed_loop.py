@@ -626,6 +626,33 @@ def test_the_closed_loop_can_penalise_disturbing_placed_blocks_whatever_the_prob
         ReplanSettings(disturb_penalty=float("nan"))
 
 
+def test_the_closed_loop_can_cap_the_greedy_push_distance_whatever_the_problem_says():
+    from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    task = fixed_problem(POSES).make_task(0)
+    d_g = task.problem.planner.greedy_distance
+    assert Replanner(task, ReplanSettings()).planner.policy.greedy_distance == d_g  # the problem's
+    settings = replan_settings(ClosedLoopConfig(greedy_distance_m=0.0127), meters_per_unit=0.00635,
+                               problem=task.problem, table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert settings.greedy_distance == pytest.approx(2.0) != d_g  # metres to the problem's units
+    replanner = Replanner(task, settings)
+    assert replanner.planner.policy.greedy_distance == pytest.approx(2.0)
+
+    def greedy_travels(planner):  # the distances of the greedy pushes 20 seeded steps execute
+        cost = planner.engine.goals.cost(task.initial_state)
+        steps = [planner.policy.step(task.initial_state, cost, 1.0, np.random.default_rng(i)) for i in range(20)]
+        return [s.distance for s in steps if s is not None]
+
+    capped, uncapped = greedy_travels(replanner.planner), greedy_travels(Replanner(task, ReplanSettings()).planner)
+    assert capped and max(capped) <= 2.0 + 1e-9
+    assert max(uncapped) > 2.0  # the same steps travel further without the cap
+    for bad in (0.0, -0.01, float("nan")):
+        assert [f for f, _ in closed_loop_errors(ClosedLoopConfig(greedy_distance_m=bad))] == ["greedy_distance_m"]
+    with pytest.raises(ValueError, match="greedy_distance"):
+        ReplanSettings(greedy_distance=0.0)
+
+
 def test_the_closed_loop_clears_letters_holes_unless_told_to_follow_the_problem():
     from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
     from rearrange_drake.robot.systems.rearrangement_planner import replan_settings

@@ -84,6 +84,11 @@ class ClosedLoopConfig:
       (closed-loop runs on letters ended that way: Character N seed 13 in the planar proxy, a
       Word-IcRa run at 31/32 in Drake; the proxy's Character runs: 32/33 with it, 37/40
       without: ``benchmarks/closed_loop.md``). No effect on problems without letter-like goals.
+    - ``greedy_distance_m``: the furthest a greedy push travels (the planner's d_g, in metres)
+      instead of the problem's (None: the problem's). The surrogate's prediction of a push grows
+      worse with its length (Word-IcRa in Drake: 90th percentile of the largest block error 2 mm
+      for pushes under 10 mm, 39 mm for 90-100 mm ones); a 40 mm cap did not get further there
+      than the problem's 100 mm (``benchmarks/closed_loop.md``).
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
@@ -157,6 +162,7 @@ class ClosedLoopConfig:
     push_offsets: Optional[str] = None
     disturb_penalty_m: Optional[float] = None
     clear_holes: Optional[bool] = True
+    greedy_distance_m: Optional[float] = None
     planning_clock: Optional[str] = None
     greedy_head_steps: int = 3
     replan_at_random: bool = True
@@ -198,6 +204,7 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("replan_shorten_time_s")
     nonneg("prepush_clearance_m", allow_none=True)
     nonneg("disturb_penalty_m", allow_none=True)
+    nonneg("greedy_distance_m", allow_none=True, positive=True)
     nonneg("settle_s")
     nonneg("observe_s", allow_none=True)
     nonneg("confirm_s")

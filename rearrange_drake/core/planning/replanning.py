@@ -46,7 +46,7 @@ DECISIONS = ("follow", "repair", "replan", "solved", "failed")
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 
 
-PLANNER_OVERRIDES = ("prepush_clearance", "push_offsets", "disturb_penalty", "clear_holes")
+PLANNER_OVERRIDES = ("prepush_clearance", "push_offsets", "disturb_penalty", "clear_holes", "greedy_distance")
 """The :class:`ReplanSettings` fields that, when not None, replace the problem's planner parameter of
 the same name (each checked by :func:`~rearrange_drake.core.problem.check_planner_value`)."""
 
@@ -86,6 +86,8 @@ class ReplanSettings:
       problem's (None: the problem's).
     - ``clear_holes``: the planner's ``clear_holes`` instead of the problem's (None: the
       problem's).
+    - ``greedy_distance``: the planner's d_g (length units: the furthest a greedy push travels)
+      instead of the problem's (None: the problem's).
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
@@ -122,6 +124,7 @@ class ReplanSettings:
     push_offsets: str | None = None
     disturb_penalty: float | None = None
     clear_holes: bool | None = None
+    greedy_distance: float | None = None
     clock: str = "wall"
     greedy_head_steps: int = 0
     replan_at_random: bool = False

@@ -39,6 +39,8 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           disturb_penalty=(None if config.disturb_penalty_m is None
                                            else config.disturb_penalty_m / mpu),
                           clear_holes=config.clear_holes,
+                          greedy_distance=(None if config.greedy_distance_m is None
+                                           else config.greedy_distance_m / mpu),
                           clock=resolved_planning_clock(config, hardware=hardware),
                           greedy_head_steps=config.greedy_head_steps, replan_at_random=config.replan_at_random)
 
