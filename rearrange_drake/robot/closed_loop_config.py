@@ -15,6 +15,7 @@ import math
 from typing import Optional
 
 from ..core.planning import ALGORITHMS
+from ..core.planning.replanning import PLANNER_OVERRIDES
 from ..core.problem import check_planner_value
 
 
@@ -212,8 +213,8 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("first_estimate_timeout_s")
     nonneg("max_unseen_s", positive=True)
     nonneg("period_s", positive=True)
-    for name in ("push_offsets", "clear_holes"):  # the planner's own parameters, under their own names
-        value = getattr(config, name)
+    for name in PLANNER_OVERRIDES:  # those under the planner's own names (not ``NAME_m``)
+        value = getattr(config, name, None)
         if value is not None:
             try:
                 check_planner_value(name, value)

@@ -9,9 +9,22 @@ from __future__ import annotations
 
 import math
 
-from ...core.planning.replanning import LoopMemory, Replanner, ReplanSettings
+from ...core.planning.replanning import PLANNER_OVERRIDES, LoopMemory, Replanner, ReplanSettings
 from ..closed_loop_config import ClosedLoopConfig, resolved_observe_s, resolved_planning_clock
 from .push_loop import PushLoop, RunSoFar
+
+
+def planner_overrides(config: ClosedLoopConfig, *, meters_per_unit: float) -> dict:
+    """``config``'s values of the planner overrides (:data:`PLANNER_OVERRIDES`), in the problem's
+    units: a field ``NAME_m`` is in metres, one named ``NAME`` passes as it is; None: the problem's."""
+    out = {}
+    for name in PLANNER_OVERRIDES:
+        if hasattr(config, name):
+            out[name] = getattr(config, name)
+        else:
+            metres = getattr(config, f"{name}_m")
+            out[name] = None if metres is None else metres / meters_per_unit
+    return out
 
 
 def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem,
@@ -33,14 +46,7 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           stall_budget_growth=config.stall_budget_growth,
                           block_margin=config.block_margin_m / mpu, pusher_bounds=pusher,
                           goal_margin=config.goal_margin_m / mpu, shorten_time_s=config.replan_shorten_time_s,
-                          prepush_clearance=(None if config.prepush_clearance_m is None
-                                             else config.prepush_clearance_m / mpu),
-                          push_offsets=config.push_offsets,
-                          disturb_penalty=(None if config.disturb_penalty_m is None
-                                           else config.disturb_penalty_m / mpu),
-                          clear_holes=config.clear_holes,
-                          greedy_distance=(None if config.greedy_distance_m is None
-                                           else config.greedy_distance_m / mpu),
+                          **planner_overrides(config, meters_per_unit=mpu),
                           clock=resolved_planning_clock(config, hardware=hardware),
                           greedy_head_steps=config.greedy_head_steps, replan_at_random=config.replan_at_random)
 
