@@ -102,6 +102,15 @@ VARIANTS = {
     # greedy pushes of at most 40 mm (in Drake, Word-IcRa's greedy pushes of 50 mm or more lost
     # more blocks than they placed)
     "greedy-40mm": {"greedy_distance_m": 0.04},
+    # the paper's epsilon-greedy policy rollouts (its real robot's planner, Table IV) instead of ILS
+    "egreedy": {"algorithm": "egreedy"},
+    # egreedy while its greedy pushes make progress, ILS after a stalled replan
+    "egreedy-ils-on-stall": {"algorithm": "egreedy", "stall_algorithm": "ils"},
+    # random pushes: the one of 16 sampled that disturbs the fewest placed blocks (in Drake the
+    # random pushes that disturb placed blocks in the surrogate lost 95 and placed 11), alone and
+    # with the 1 mm penalty on greedy pushes that disturb them
+    "gentle-random": {"random_candidates": 16},
+    "gentle-random-disturb": {"random_candidates": 16, "disturb_penalty_m": 0.001},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00

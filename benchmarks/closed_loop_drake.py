@@ -333,16 +333,26 @@ def cmd_disturbances(args) -> int:
     target: the log does not name it), and what the push did to the count at goal in the plant.
     Then, for penalties c, the pushes a greedy step with ``disturb_penalty: c`` would not have
     executed (it lowered the surrogate's cost by less than c per disturbed block) and what those
-    did in the plant."""
+    did in the plant. ``--kind`` keeps only greedy or random pushes; ``--alternatives K`` also
+    samples, from each push's state, K random pushes as the planner's sampler would (seeded) and
+    counts the states in which one of them disturbs no block at goal (``random_candidates``)."""
     import numpy as np
 
     from rearrange_drake.core.goals import Goals
-    from rearrange_drake.core.planning.planner import set_regions
+    from rearrange_drake.core.planning.planner import Planner, set_regions
     from rearrange_drake.core.planning.policy import DISTURB_FRACTION, disturbance_distances
     from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.core.surrogate.registry import make_engine
 
+    def disturbed_by(before, at, state, target):
+        moved = np.hypot(*(state[:, :2] - before[:, :2]).T)
+        out = (moved > move) & at
+        out[int(np.argmax(moved)) if target is None else target] = False
+        return int(out.sum())
+
     rows = []  # (surrogate gain, disturbed count, gained, lost)
+    alternatives = []  # (valid alternatives, of those disturbing no block at goal)
+    rng = np.random.default_rng(0)
     for path in args.logs:
         log = json.loads(Path(path).read_text())
         task = load_problem(log["problem_file"]).make_task(int(log["seed"]))
@@ -350,21 +360,35 @@ def cmd_disturbances(args) -> int:
         engine = make_engine("quasistatic", task, block_region="workspace")
         anywhere = (-1e9, 1e9, -1e9, 1e9)  # the logged push as it was sent: no region caps it
         set_regions(engine, pusher_bounds=anywhere, block_bounds=anywhere)
+        planner = Planner(task) if args.alternatives else None
         move = disturbance_distances(goals.arrays)
         for p in log["pushes"]:
             if p.get("before") is None or p.get("observed") is None or p.get("fault"):
                 continue
+            if args.kind != "all" and bool(p.get("greedy")) != (args.kind == "greedy"):
+                continue
             before, observed = (np.array(p[k], dtype=float) for k in ("before", "observed"))
             r = engine.push(before, p["start"][:2], p["direction"][:2], float(p["distance"]), greedy=False)
-            at, after = goals.status(before)[0], goals.status(observed)[0]
-            moved = np.hypot(*(r.state[:, :2] - before[:, :2]).T)
-            disturbed = (moved > move) & at
-            disturbed[int(np.argmax(moved))] = False
-            rows.append((float(goals.cost(before)) - r.cost, int(disturbed.sum()),
+            (at, target), after = goals.status(before), goals.status(observed)[0]
+            rows.append((float(goals.cost(before)) - r.cost, disturbed_by(before, at, r.state, None),
                          int(np.sum(~at & after)), int(np.sum(at & ~after))))
+            if planner is not None:
+                valid = calm = 0
+                for _ in range(args.alternatives):
+                    q = planner.sampler.sample(before, at, target, rng, greedy=False,
+                                               greedy_distance=planner.params.greedy_distance,
+                                               random_distance=planner.params.random_distance)
+                    if q is None:
+                        continue
+                    a = planner.engine.push(before, q.start, q.direction, q.max_distance, greedy=False)
+                    if a.valid and a.distance > 0.0:
+                        valid += 1
+                        calm += disturbed_by(before, at, a.state, q.block) == 0
+                alternatives.append((valid, calm))
     if not rows:
         print("no pushes with states (run logs written with --log-states)")
         return 1
+    print(f"{args.kind} pushes: {len(rows)}")
     print("Pushes by the blocks at goal the surrogate has them disturb (moved by more than "
           f"{DISTURB_FRACTION:.2g} of their tolerance), and what they did in the plant:", "",
           "| blocks at goal disturbed | pushes | gained | lost | net per push |", "|---|---|---|---|---|", sep="\n")
@@ -381,6 +405,13 @@ def cmd_disturbances(args) -> int:
         rest = [r for r in rows if not (r[1] and r[0] <= c * r[1])]
         print(f"| {c:g} | {len(out)} of {len(rows)} | {sum(r[2] for r in out)} / {sum(r[3] for r in out)} | "
               f"{sum(r[2] - r[3] for r in rest):+d} |")
+    if alternatives:
+        valid = np.array([a[0] for a in alternatives])
+        calm = np.array([a[1] for a in alternatives])
+        share = calm / np.maximum(valid, 1)
+        print("", f"{args.alternatives} random pushes sampled from each push's state (seeded): valid median "
+              f"{np.median(valid):g}; states with one that disturbs no block at goal: {int(np.sum(calm > 0))} of "
+              f"{len(alternatives)}; share of the valid ones that disturb none: mean {share.mean():.2f}", sep="\n")
     return 0
 
 
@@ -432,6 +463,10 @@ def main(argv=None) -> int:
     z.add_argument("logs", nargs="+")
     z.add_argument("--penalties", type=lambda t: [float(v) for v in t.split(",")], default=[1.0, 3.0, 10.0],
                    help="disturb_penalty values to count the pushes of (cost units, comma-separated)")
+    z.add_argument("--kind", choices=("all", "greedy", "random"), default="all", help="which pushes to count")
+    z.add_argument("--alternatives", type=int, default=0, metavar="K",
+                   help="also sample K random pushes from each push's state: in how many states does one disturb "
+                        "no block at goal (0: skip)")
     z.set_defaults(func=cmd_disturbances)
     args = ap.parse_args(argv)
     return args.func(args)

@@ -53,13 +53,17 @@ def small_paper_problem(**kwargs):
 
 
 # --------------------------------------------------------------------------- solving
-def test_planner_system_solves_smoke_on_the_planar_world():
+@pytest.mark.parametrize("algorithm", ["ils", "egreedy"])
+def test_planner_system_solves_smoke_on_the_planar_world(algorithm):
     task = load_problem(SMOKE_PROBLEM).make_task(0)
-    status, loop, final, t = run_planar(task)
+    config = ClosedLoopConfig(algorithm=algorithm, first_plan_time_s=5.0, replan_time_s=2.0)
+    status, loop, final, t = run_planar(task, config=config)
     assert status.mode == "solved", status.reason
     assert Goals(task).is_terminal(final)
     assert status.objects_at_goal == status.num_objects == 4
-    assert status.pushes_sent == len(loop.records) == status.pushes_done
+    # every push sent ended, done or aborted (the planar world aborts a fence landing on a block)
+    assert status.pushes_sent == len(loop.records) == status.pushes_done + status.pushes_aborted
+    assert status.pushes_aborted == sum(1 for r in loop.records if r.fault) <= 2
     assert status.replans >= 1 and t < 2000
     assert loop.records[0].kind == "replan"  # the first plan
     assert {r.kind for r in loop.records} <= {"follow", "repair", "replan"}
@@ -336,6 +340,50 @@ def test_replans_after_a_stall_get_a_growing_budget_up_to_the_first_plans(growth
     settings = replan_settings(ClosedLoopConfig(), meters_per_unit=problem.units.meters_per_unit, problem=problem,
                                table_xy_bounds_m=table_bounds_m(problem))
     assert settings.stall_budget_growth == 2.0 and settings.max_stalled_replans == 5  # the closed loop's defaults
+
+
+def test_replans_after_a_stall_use_the_stall_algorithm_until_one_gets_somewhere():
+    from types import SimpleNamespace
+
+    from rearrange_drake.robot.closed_loop_config import closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    task = fixed_problem(POSES).make_task(0)
+    d, _ = replanner(task).start(task.initial_state)
+    found = (d.step,) + d.plan  # a plan that gets somewhere
+    worse = [replace(d.step, cost=Goals(task).cost(task.initial_state) + 1.0)]  # no progress, not TERMINAL
+    r = replanner(task, algorithm="egreedy", stall_algorithm="ils", max_stalled_replans=5)
+    assert (r.planner.algorithm, r.stall_planner.algorithm) == ("egreedy", "ils")
+    calls = []
+    answers = {"egreedy": [worse, found], "ils": [worse, found]}
+
+    def planned_by(name):
+        def plan(*args, **kwargs):
+            calls.append(name)
+            return SimpleNamespace(steps=answers[name].pop(0))
+        return plan
+
+    r.planner.plan, r.stall_planner.plan = planned_by("egreedy"), planned_by("ils")
+    d, mem = r.start(task.initial_state)  # egreedy stalls: the least bad push is sent
+    assert d.kind == "replan" and mem.stalled == 1
+    d, mem = r.after_push(task.initial_state, mem, aborted=False)  # ILS, stalls again
+    assert mem.stalled == 2
+    d, mem = r.after_push(task.initial_state, mem, aborted=False)  # ILS gets somewhere
+    assert mem.stalled == 0 and d.step is found[0]
+    d, mem = r.after_push(task.initial_state, replace(mem, plan=()), aborted=False)  # back to egreedy
+    assert calls == ["egreedy", "ils", "ils", "egreedy"]
+    # unset: the replans after a stall use the loop's own algorithm
+    plain = replanner(task, algorithm="egreedy")
+    assert plain.stall_planner is plain.planner
+    with pytest.raises(ValueError, match="stall_algorithm"):
+        ReplanSettings(stall_algorithm="annealing")
+    assert closed_loop_errors(ClosedLoopConfig(stall_algorithm="annealing")) == [
+        ("stall_algorithm", "must be one of ils, egreedy (or unset), got 'annealing'")]
+    problem = task.problem
+    settings = replan_settings(ClosedLoopConfig(algorithm="egreedy", stall_algorithm="ils"),
+                               meters_per_unit=problem.units.meters_per_unit, problem=problem,
+                               table_xy_bounds_m=table_bounds_m(problem))
+    assert (settings.algorithm, settings.stall_algorithm) == ("egreedy", "ils")
 
 
 @pytest.mark.parametrize("repair", [True, False])
@@ -651,6 +699,24 @@ def test_the_closed_loop_can_cap_the_greedy_push_distance_whatever_the_problem_s
         assert [f for f, _ in closed_loop_errors(ClosedLoopConfig(greedy_distance_m=bad))] == ["greedy_distance_m"]
     with pytest.raises(ValueError, match="greedy_distance"):
         ReplanSettings(greedy_distance=0.0)
+
+
+def test_the_closed_loop_can_sample_several_random_pushes_whatever_the_problem_says():
+    from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    task = fixed_problem(POSES).make_task(0)
+    assert Replanner(task, ReplanSettings()).planner.policy.random_candidates == 1  # the problem's
+    settings = replan_settings(ClosedLoopConfig(random_candidates=16), meters_per_unit=0.00635,
+                               problem=task.problem, table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert settings.random_candidates == 16  # a count: no unit conversion
+    assert Replanner(task, settings).planner.policy.random_candidates == 16
+    assert replan_settings(ClosedLoopConfig(), meters_per_unit=0.00635, problem=task.problem,
+                           table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0)).random_candidates is None
+    for bad in (0, 2.5, 1000):
+        assert [f for f, _ in closed_loop_errors(ClosedLoopConfig(random_candidates=bad))] == ["random_candidates"]
+    with pytest.raises(ValueError, match="random_candidates"):
+        ReplanSettings(random_candidates=0)
 
 
 def test_the_closed_loop_clears_letters_holes_unless_told_to_follow_the_problem():

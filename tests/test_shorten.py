@@ -166,6 +166,40 @@ def test_disturb_penalty_keeps_only_greedy_pushes_that_gain_more_than_they_distu
     assert same > 0 and changed > 0  # both cases came up, so the test means something
 
 
+def test_random_candidates_execute_the_random_push_that_disturbs_fewest_placed_blocks():
+    """Same draws, K = 1 (the paper's random step) against K = 8: the first of the 8 candidates is
+    the plain step's push, so the gentle step never disturbs more placed blocks, keeps the plain
+    push when it disturbs none, and otherwise takes one that disturbs fewer where one was drawn."""
+    task = _task(0, greedy_distance=20, random_distance=10)
+    plain = Planner(task).policy
+    gentle = Planner(_task(0, greedy_distance=20, random_distance=10, random_candidates=8)).policy
+    assert plain.random_candidates == 1 and gentle.random_candidates == 8
+    goals = plain.goals
+    rng, walk = np.random.default_rng(3), np.random.default_rng(4)
+    x = task.initial_state
+    kept = fewer = 0
+    for _ in range(300):
+        cost = goals.cost(x)
+        replay = copy.deepcopy(rng)
+        a = plain.step(x, cost, 0.0, rng)  # greedy probability 0: a random step
+        b = gentle.step(x, cost, 0.0, replay)
+        if a is not None:
+            assert b is not None and not b.push.greedy
+            da, db = _disturbed(goals, x, a), _disturbed(goals, x, b)
+            assert db <= da
+            if da == 0:
+                assert b.push == a.push
+                kept += 1
+            fewer += db < da
+        step = plain.step(x, cost, 1.0, walk)  # walk on greedily, placing blocks
+        if step is not None:
+            x = step.state
+    assert goals.num_at_goal(x) >= 4 and kept > 0 and fewer > 0  # both cases came up
+    for bad in (0, 257, 1.5, True):
+        with pytest.raises(ValueError, match="integer"):
+            check_planner_value("random_candidates", bad)
+
+
 def test_prune_drops_a_push_the_plan_does_not_need():
     task = _task(0)
     planner = Planner(task)

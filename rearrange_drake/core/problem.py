@@ -171,6 +171,12 @@ class PlannerParams:
     # For plants the surrogate mispredicts: in the Drake Word-IcRa runs the pushes that nudged
     # placed blocks lost more blocks than they placed (benchmarks/closed_loop.md)
     disturb_penalty: float = 0.0
+    # random pushes sampled per random step; the one that moves the fewest blocks at goal (other
+    # than its target) by more than a third of their tolerance is executed, the first sampled of
+    # those tied (1: the paper's policy, which executes the first one sampled). For plants the
+    # surrogate mispredicts: in the Drake Word-IcRa runs the random pushes the surrogate has
+    # disturb placed blocks lost 95 and placed 11, the others lost 11 (benchmarks/closed_loop.md)
+    random_candidates: int = 1
     # goals whose several points each take any number of blocks (``capacity: unlimited``):
     # "unlimited" (each block heads for its nearest point, the paper's cost) or "balanced" (the
     # search's cost caps each point at ceil(blocks / points) of the group's blocks, so that no
@@ -180,7 +186,8 @@ class PlannerParams:
 
 
 _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
-INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_candidates", "kick_after_steps")
+INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_candidates", "kick_after_steps",
+                          "random_candidates")
 """The :class:`PlannerParams` fields that are integers (the other numbers are floats)."""
 PUSH_OBSTACLES = ("none", "free", "all")
 PUSH_OFFSETS = ("full", "centre")
@@ -212,7 +219,7 @@ def check_planner_value(key: str, value: Any) -> None:
         return
     number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if key in INTEGER_PLANNER_FIELDS:
-        top = MAX_GREEDY_CANDIDATES if key in ("greedy_candidates", "shorten_candidates") else None
+        top = MAX_GREEDY_CANDIDATES if key in ("greedy_candidates", "shorten_candidates", "random_candidates") else None
         low = 0 if key == "kick_after_steps" else 1
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= low
                 and (top is None or value <= top)):

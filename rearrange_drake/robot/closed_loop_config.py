@@ -47,6 +47,12 @@ class ClosedLoopConfig:
     Planning (the problem's own planner parameters are used for the search itself):
 
     - ``algorithm``: ``ils`` (Iterated Local Search) or ``egreedy`` (the paper's real-robot policy).
+    - ``stall_algorithm``: the algorithm of the replans after a stalled one (None: ``algorithm``),
+      until a replan gets somewhere again. ``algorithm: egreedy`` with ``stall_algorithm: ils``
+      plans with the paper's real-robot policy while its greedy pushes make progress, and with
+      ILS, whose annealed random pushes leave a local minimum, when they stop: in Drake the
+      egreedy loop placed 28 of Word-IcRa's 32 blocks in 369 pushes and then stalled
+      (``benchmarks/closed_loop.md``).
     - ``deviation_m`` / ``deviation_rad``: the plan is followed while every block lands within
       this distance / yaw of the surrogate's prediction; beyond, the rest of the plan is
       repaired (``repair``) or replanned.
@@ -90,6 +96,11 @@ class ClosedLoopConfig:
       worse with its length (Word-IcRa in Drake: 90th percentile of the largest block error 2 mm
       for pushes under 10 mm, 39 mm for 90-100 mm ones); a 40 mm cap did not get further there
       than the problem's 100 mm (``benchmarks/closed_loop.md``).
+    - ``random_candidates``: random pushes sampled per random step instead of the problem's
+      planner parameter (None: the problem's; 1 is the paper's policy): the one that moves the
+      fewest placed blocks by more than a third of their tolerance in the surrogate is executed.
+      In the Drake Word-IcRa logs the random pushes the surrogate has disturb placed blocks lost
+      95 blocks and placed 11; the others lost 11 (``benchmarks/closed_loop.md``).
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
@@ -146,6 +157,7 @@ class ClosedLoopConfig:
     """
 
     algorithm: str = "ils"
+    stall_algorithm: Optional[str] = None
     engine: str = "quasistatic"
     deviation_m: float = 0.002
     deviation_rad: float = 0.2
@@ -164,6 +176,7 @@ class ClosedLoopConfig:
     disturb_penalty_m: Optional[float] = None
     clear_holes: Optional[bool] = True
     greedy_distance_m: Optional[float] = None
+    random_candidates: Optional[int] = None
     planning_clock: Optional[str] = None
     greedy_head_steps: int = 3
     replan_at_random: bool = True
@@ -183,6 +196,9 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     out = []
     if config.algorithm not in ALGORITHMS:
         out.append(("algorithm", f"must be one of {', '.join(ALGORITHMS)}, got {config.algorithm!r}"))
+    if config.stall_algorithm is not None and config.stall_algorithm not in ALGORITHMS:
+        out.append(("stall_algorithm", f"must be one of {', '.join(ALGORITHMS)} (or unset), "
+                                       f"got {config.stall_algorithm!r}"))
     if config.engine not in ("quasistatic", "box2d"):
         out.append(("engine", f"must be quasistatic or box2d, got {config.engine!r}"))
 

@@ -114,7 +114,8 @@ class Planner:
                                           greedy_candidates=self.params.greedy_candidates,
                                           clear_probability=self.params.clear_probability,
                                           greedy_min_gain=self.params.greedy_min_gain,
-                                          disturb_penalty=self.params.disturb_penalty)
+                                          disturb_penalty=self.params.disturb_penalty,
+                                          random_candidates=self.params.random_candidates)
         self.compile_time_s: float | None = None
         self._shorten_policy: EpsilonGreedyPolicy | None = None
 
@@ -163,7 +164,7 @@ class Planner:
                 self.engine, self.sampler, greedy_distance=self.params.greedy_distance,
                 random_distance=self.params.random_distance, greedy_candidates=k,
                 greedy_min_gain=self.params.greedy_min_gain,
-                disturb_penalty=self.params.disturb_penalty)
+                disturb_penalty=self.params.disturb_penalty, random_candidates=self.params.random_candidates)
         attempt = 0
         while k > 1 and (max_iterations is None or attempt < 4):
             left = research_end - self.clock()

@@ -19,6 +19,10 @@ tolerance: it is executed only if it lowers the cost by more than it pays, and o
 candidates the one with the lowest cost plus penalty is taken. In the surrogate a placed block
 nudged within its tolerance is free; in a real plant the pushes that nudge placed blocks lose
 more of them than they place (``benchmarks/closed_loop.md``). 0: no penalty, the paper's policy.
+With ``random_candidates`` K > 1 a random step samples K random pushes, rolls them out as one
+batch and executes the valid one that disturbs the fewest blocks at goal in that sense (the first
+sampled of those tied): a random push still leaves a local minimum, without scattering a placed
+letter the plant then loses (K = 1: the paper's policy).
 :meth:`EpsilonGreedyPolicy.extraction` (ILS kicks, not in the paper) pushes a block not at goal out
 of where it sits, in the direction that disturbs the rest least.
 """
@@ -81,9 +85,12 @@ class EpsilonGreedyPolicy:
 
     def __init__(self, engine: PushEngine, sampler: PushSampler, *, greedy_distance: float,
                  random_distance: float, greedy_candidates: int = 1, clear_probability: float = 0.0,
-                 greedy_min_gain: float = 0.0, disturb_penalty: float = 0.0):
+                 greedy_min_gain: float = 0.0, disturb_penalty: float = 0.0, random_candidates: int = 1):
         if int(greedy_candidates) < 1:
             raise ValueError(f"greedy_candidates must be >= 1, got {greedy_candidates!r}")
+        if int(random_candidates) < 1:
+            raise ValueError(f"random_candidates must be >= 1, got {random_candidates!r}")
+        self.random_candidates = int(random_candidates)
         self.engine = engine
         self.goals = engine.goals
         self.sampler = sampler
@@ -117,6 +124,8 @@ class EpsilonGreedyPolicy:
             push = self.sampler.sample_clearing(state, at_goal, target, rng, distance=self.random_distance)
         elif greedy and self.greedy_candidates > 1:
             return self._best_greedy(state, cost, at_goal, target, rng)
+        elif not greedy and self.random_candidates > 1:
+            return self._gentlest_random(state, at_goal, target, rng)
         else:
             push = self.sampler.sample(state, at_goal, target, rng, greedy=greedy,
                                        greedy_distance=self.greedy_distance, random_distance=self.random_distance)
@@ -146,22 +155,42 @@ class EpsilonGreedyPolicy:
         return (new_cost <= cost - self.greedy_min_gain
                 or self.goals.num_at_goal(new_state) > self.goals.num_at_goal(state))
 
-    def _best_greedy(self, state, cost, at_goal, target, rng) -> PlanStep | None:
-        """The greedy push, of ``greedy_candidates`` sampled, that lowers the cost most."""
+    def _candidates(self, state, at_goal, target, rng, *, greedy: bool, count: int) -> list[Push]:
+        """``count`` pushes sampled from ``state`` (greedy or random), less those with no pre-push
+        pose and those :attr:`reject` refuses."""
         pushes = []
-        for _ in range(self.greedy_candidates):
-            push = self.sampler.sample(state, at_goal, target, rng, greedy=True,
+        for _ in range(count):
+            push = self.sampler.sample(state, at_goal, target, rng, greedy=greedy,
                                        greedy_distance=self.greedy_distance, random_distance=self.random_distance)
             if push is None:
                 self.failed_samples += 1
             elif self.reject is None or not self.reject(state, push):
                 pushes.append(push)
+        return pushes
+
+    def _best_greedy(self, state, cost, at_goal, target, rng) -> PlanStep | None:
+        """The greedy push, of ``greedy_candidates`` sampled, that lowers the cost most."""
+        pushes = self._candidates(state, at_goal, target, rng, greedy=True, count=self.greedy_candidates)
         if not pushes:
             return None
         step = self._lowest(state, pushes, greedy=True, below=cost - 1e-12, at_goal=at_goal)
         if step is not None and self.greedy_min_gain > 0.0 and not self._worth(state, cost, step.cost, step.state):
             return None
         return step
+
+    def _gentlest_random(self, state, at_goal, target, rng) -> PlanStep | None:
+        """The random push, of ``random_candidates`` sampled, that moves the fewest blocks at goal
+        other than its target past their disturbance distance (the first sampled of those tied)."""
+        pushes = self._candidates(state, at_goal, target, rng, greedy=False, count=self.random_candidates)
+        if not pushes:
+            return None
+        b = self._rollouts(state, pushes, greedy=False)
+        ok = b.valid & (b.distance > 0.0)
+        if not ok.any():
+            return None
+        disturbed = self._disturbed(state, at_goal, b.states, [p.block for p in pushes])
+        j = int(np.flatnonzero(ok)[np.argmin(disturbed[ok])])  # argmin: the first of those tied
+        return PlanStep(pushes[j], float(b.distance[j]), np.array(b.states[j]), float(b.cost[j]))
 
     def extraction(self, state: np.ndarray, rng: np.random.Generator) -> PlanStep | None:
         """An extraction push from ``state`` (one policy step): a block not at goal, picked at
@@ -182,22 +211,30 @@ class EpsilonGreedyPolicy:
             return None
         return self._lowest(state, pushes, greedy=False)
 
-    def _penalty(self, state: np.ndarray, at_goal: np.ndarray, new_states: np.ndarray, targets) -> np.ndarray:
-        """(B,) ``disturb_penalty`` times the blocks at goal in ``state``, other than each push's
-        target, that each of ``new_states`` (B, n, 3) has moved past their disturbance distance."""
+    def _disturbed(self, state: np.ndarray, at_goal: np.ndarray, new_states: np.ndarray, targets) -> np.ndarray:
+        """(B,) the blocks at goal in ``state``, other than each push's target, that each of
+        ``new_states`` (B, n, 3) has moved past their disturbance distance."""
         moved = np.hypot(new_states[:, :, 0] - state[:, 0], new_states[:, :, 1] - state[:, 1]) > self._disturb_move
         moved &= at_goal
         moved[np.arange(len(new_states)), np.asarray(targets, dtype=np.int64)] = False
-        return self.disturb_penalty * moved.sum(axis=1)
+        return moved.sum(axis=1)
+
+    def _penalty(self, state: np.ndarray, at_goal: np.ndarray, new_states: np.ndarray, targets) -> np.ndarray:
+        """(B,) ``disturb_penalty`` times :meth:`_disturbed`."""
+        return self.disturb_penalty * self._disturbed(state, at_goal, new_states, targets)
+
+    def _rollouts(self, state: np.ndarray, pushes: list[Push], *, greedy: bool):
+        """``pushes`` rolled out from ``state`` as one batch (steered if ``greedy``)."""
+        return self.engine.push_batch(state, np.array([p.start[:2] for p in pushes]),
+                                      np.array([p.direction for p in pushes]),
+                                      np.array([p.max_distance for p in pushes]), np.full(len(pushes), greedy))
 
     def _lowest(self, state: np.ndarray, pushes: list[Push], *, greedy: bool,
                 below: float | None = None, at_goal: np.ndarray | None = None) -> PlanStep | None:
         """Of ``pushes``, rolled out from ``state`` as one batch (steered if ``greedy``), the valid
         one that moves the pusher and leaves the lowest cost (under ``below`` if given), or None.
         Given ``at_goal`` (and a ``disturb_penalty``), the cost plus :meth:`_penalty` is compared."""
-        b = self.engine.push_batch(state, np.array([p.start[:2] for p in pushes]),
-                                   np.array([p.direction for p in pushes]),
-                                   np.array([p.max_distance for p in pushes]), np.full(len(pushes), greedy))
+        b = self._rollouts(state, pushes, greedy=greedy)
         score = b.cost
         if at_goal is not None and self.disturb_penalty > 0.0:
             score = b.cost + self._penalty(state, at_goal, b.states, [p.block for p in pushes])

@@ -38,7 +38,7 @@ from ..goals import Goals
 from ..problem import Task, check_planner_value
 from .actions import Push
 from .forbidden import Forbidden, pose_errors
-from .planner import Planner
+from .planner import ALGORITHMS, Planner
 from .policy import PlanStep
 from .shorten import resimulate
 
@@ -46,7 +46,8 @@ DECISIONS = ("follow", "repair", "replan", "solved", "failed")
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 
 
-PLANNER_OVERRIDES = ("prepush_clearance", "push_offsets", "disturb_penalty", "clear_holes", "greedy_distance")
+PLANNER_OVERRIDES = ("prepush_clearance", "push_offsets", "disturb_penalty", "clear_holes", "greedy_distance",
+                     "random_candidates")
 """The :class:`ReplanSettings` fields that, when not None, replace the problem's planner parameter of
 the same name (each checked by :func:`~rearrange_drake.core.problem.check_planner_value`)."""
 
@@ -56,6 +57,9 @@ class ReplanSettings:
     """How the closed loop plans (problem units; times in seconds of planning, of ``clock``).
 
     - ``algorithm``: ``ils`` or ``egreedy`` (the problem's parameters for either).
+    - ``stall_algorithm``: the algorithm of every replan after a stalled one (None: ``algorithm``),
+      until a replan gets somewhere again: e.g. ``egreedy`` while its greedy pushes make
+      progress, ``ils``, whose annealed random pushes leave a local minimum, when they do not.
     - ``deviation`` / ``deviation_rad``: the largest position / yaw error of any block against
       the prediction for which the plan is still followed. ``0`` (both) replans or repairs after
       every push; ``inf`` never counts as diverged.
@@ -88,6 +92,9 @@ class ReplanSettings:
       problem's).
     - ``greedy_distance``: the planner's d_g (length units: the furthest a greedy push travels)
       instead of the problem's (None: the problem's).
+    - ``random_candidates``: the planner's ``random_candidates`` (random pushes sampled per
+      random step, the one that disturbs the fewest placed blocks executed) instead of the
+      problem's (None: the problem's).
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
@@ -107,6 +114,7 @@ class ReplanSettings:
     """
 
     algorithm: str = "ils"
+    stall_algorithm: str | None = None
     deviation: float = 2.0
     deviation_rad: float = 0.2
     repair: bool = True
@@ -125,6 +133,7 @@ class ReplanSettings:
     disturb_penalty: float | None = None
     clear_holes: bool | None = None
     greedy_distance: float | None = None
+    random_candidates: int | None = None
     clock: str = "wall"
     greedy_head_steps: int = 0
     replan_at_random: bool = False
@@ -139,6 +148,9 @@ class ReplanSettings:
                 check_planner_value(name, value)
             except ValueError as exc:
                 raise ValueError(f"{name} {exc} (or None)") from None
+        if self.stall_algorithm is not None and self.stall_algorithm not in ALGORITHMS:
+            raise ValueError(f"stall_algorithm must be one of {', '.join(ALGORITHMS)} (or None), "
+                             f"got {self.stall_algorithm!r}")
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):
@@ -209,8 +221,14 @@ class Replanner:
         self.task = tightened(task, s.goal_margin)
         self.seed = int(seed)
         params = replace(self.task.problem.planner, **s.planner_overrides())
-        self.planner = Planner(self.task, algorithm=s.algorithm, engine=s.engine, params=params,
-                               pusher_bounds=s.pusher_bounds, block_margin=s.block_margin, clock=CLOCKS[s.clock])
+        def make(algorithm):
+            return Planner(self.task, algorithm=algorithm, engine=s.engine, params=params,
+                           pusher_bounds=s.pusher_bounds, block_margin=s.block_margin, clock=CLOCKS[s.clock])
+
+        self.planner = make(s.algorithm)
+        # the planner of the replans after a stalled one (the same one unless stall_algorithm differs)
+        self.stall_planner = (make(s.stall_algorithm) if s.stall_algorithm not in (None, s.algorithm)
+                              else self.planner)
         self.goals: Goals = self.planner.engine.goals
         first = self.planner.params
         self._params = {False: first, True: replace(first, shorten_time_s=min(first.shorten_time_s,
@@ -218,7 +236,7 @@ class Replanner:
 
     def warmup(self) -> float:
         """Load the surrogate's kernels (seconds)."""
-        return self.planner.warmup()
+        return self.planner.warmup() + (self.stall_planner.warmup() if self.stall_planner is not self.planner else 0.0)
 
     # ------------------------------------------------------------------ decisions
     def start(self, observed: np.ndarray, memory: LoopMemory = LoopMemory()) -> tuple[Decision, LoopMemory]:
@@ -273,8 +291,9 @@ class Replanner:
         if kind is None:
             replans += 1
             budget = s.first_plan_time_s if not mem.planned_once else self._replan_budget(stalled)
-            self.planner.params = self._params[mem.planned_once]
-            result = self.planner.plan(
+            planner = self.stall_planner if stalled else self.planner
+            planner.params = self._params[mem.planned_once]
+            result = planner.plan(
                 x, rng=np.random.default_rng([self.seed, replans]), time_limit_s=budget,
                 max_iterations=s.max_iterations, warm_start=list(warm) if self._progress(warm, cost_x) else None,
                 forbidden=forbidden, greedy_head_steps=s.greedy_head_steps)

@@ -39,7 +39,8 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
     tx0, tx1, ty0, ty1 = (v / mpu for v in table_xy_bounds_m)
     pusher = (max(x0 - m, tx0), min(x1 + m, tx1), max(y0 - m, ty0), min(y1 + m, ty1))
     dev = config.deviation_m / mpu if math.isfinite(config.deviation_m) else math.inf
-    return ReplanSettings(algorithm=config.algorithm, engine=config.engine, deviation=dev,
+    return ReplanSettings(algorithm=config.algorithm, stall_algorithm=config.stall_algorithm,
+                          engine=config.engine, deviation=dev,
                           deviation_rad=config.deviation_rad, repair=config.repair,
                           first_plan_time_s=config.first_plan_time_s, replan_time_s=config.replan_time_s,
                           max_iterations=config.max_iterations, max_stalled_replans=config.max_stalled_replans,
