@@ -175,7 +175,8 @@ class PlannerParams:
     # than its target) by more than a third of their tolerance is executed, the first sampled of
     # those tied (1: the paper's policy, which executes the first one sampled). For plants the
     # surrogate mispredicts: in the Drake Word-IcRa runs the random pushes the surrogate has
-    # disturb placed blocks lost 95 and placed 11, the others lost 11 (benchmarks/closed_loop.md)
+    # disturb placed blocks lost 95 and placed 11, the others lost 11; but ILS then leaves local
+    # minima less well (with disturb_penalty, planar Word-IcRa 1/3; benchmarks/closed_loop.md)
     random_candidates: int = 1
     # goals whose several points each take any number of blocks (``capacity: unlimited``):
     # "unlimited" (each block heads for its nearest point, the paper's cost) or "balanced" (the

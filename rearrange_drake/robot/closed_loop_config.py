@@ -100,7 +100,10 @@ class ClosedLoopConfig:
       planner parameter (None: the problem's; 1 is the paper's policy): the one that moves the
       fewest placed blocks by more than a third of their tolerance in the surrogate is executed.
       In the Drake Word-IcRa logs the random pushes the surrogate has disturb placed blocks lost
-      95 blocks and placed 11; the others lost 11 (``benchmarks/closed_loop.md``).
+      95 blocks and placed 11; the others lost 11. It applies to the search's random pushes too,
+      which it makes worse at leaving local minima: planar Word-IcRa with 16 and a 1 mm
+      ``disturb_penalty_m`` solved 1 of 3 seeds, against 3 of 3 with either alone
+      (``benchmarks/closed_loop.md``).
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
