@@ -51,8 +51,9 @@ class ClosedLoopConfig:
       until a replan gets somewhere again. ``algorithm: egreedy`` with ``stall_algorithm: ils``
       plans with the paper's real-robot policy while its greedy pushes make progress, and with
       ILS, whose annealed random pushes leave a local minimum, when they stop: in Drake the
-      egreedy loop placed 28 of Word-IcRa's 32 blocks in 369 pushes and then stalled
-      (``benchmarks/closed_loop.md``).
+      egreedy loop placed 28 of Word-IcRa's 32 blocks in 369 pushes and then stalled; with ILS
+      after a stall the same seed never stalled out, and had 22 (most 29) when stopped after 716
+      pushes (``benchmarks/closed_loop.md``).
     - ``deviation_m`` / ``deviation_rad``: the plan is followed while every block lands within
       this distance / yaw of the surrogate's prediction; beyond, the rest of the plan is
       repaired (``repair``) or replanned.

@@ -21,8 +21,9 @@ nudged within its tolerance is free; in a real plant the pushes that nudge place
 more of them than they place (``benchmarks/closed_loop.md``). 0: no penalty, the paper's policy.
 With ``random_candidates`` K > 1 a random step samples K random pushes, rolls them out as one
 batch and executes the valid one that disturbs the fewest blocks at goal in that sense (the first
-sampled of those tied): a random push still leaves a local minimum, without scattering a placed
-letter the plant then loses (K = 1: the paper's policy).
+sampled of those tied), so that a random push does not scatter placed blocks a real plant then
+loses; it also makes ILS worse at leaving local minima (``benchmarks/closed_loop.md``; K = 1:
+the paper's policy).
 :meth:`EpsilonGreedyPolicy.extraction` (ILS kicks, not in the paper) pushes a block not at goal out
 of where it sits, in the direction that disturbs the rest least.
 """

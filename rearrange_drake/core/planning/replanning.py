@@ -221,6 +221,7 @@ class Replanner:
         self.task = tightened(task, s.goal_margin)
         self.seed = int(seed)
         params = replace(self.task.problem.planner, **s.planner_overrides())
+
         def make(algorithm):
             return Planner(self.task, algorithm=algorithm, engine=s.engine, params=params,
                            pusher_bounds=s.pusher_bounds, block_margin=s.block_margin, clock=CLOCKS[s.clock])
