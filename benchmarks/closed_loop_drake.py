@@ -340,15 +340,9 @@ def cmd_disturbances(args) -> int:
 
     from rearrange_drake.core.goals import Goals
     from rearrange_drake.core.planning.planner import Planner, set_regions
-    from rearrange_drake.core.planning.policy import DISTURB_FRACTION, disturbance_distances
+    from rearrange_drake.core.planning.policy import DISTURB_FRACTION, disturbance_distances, disturbed_blocks
     from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.core.surrogate.registry import make_engine
-
-    def disturbed_by(before, at, state, target):
-        moved = np.hypot(*(state[:, :2] - before[:, :2]).T)
-        out = (moved > move) & at
-        out[int(np.argmax(moved)) if target is None else target] = False
-        return int(out.sum())
 
     rows = []  # (surrogate gain, disturbed count, gained, lost)
     alternatives = []  # (valid alternatives, of those disturbing no block at goal)
@@ -370,21 +364,17 @@ def cmd_disturbances(args) -> int:
             before, observed = (np.array(p[k], dtype=float) for k in ("before", "observed"))
             r = engine.push(before, p["start"][:2], p["direction"][:2], float(p["distance"]), greedy=False)
             (at, target), after = goals.status(before), goals.status(observed)[0]
-            rows.append((float(goals.cost(before)) - r.cost, disturbed_by(before, at, r.state, None),
+            aimed = int(np.argmax(np.hypot(*(r.state[:, :2] - before[:, :2]).T)))  # the log does not name it
+            rows.append((float(goals.cost(before)) - r.cost, int(disturbed_blocks(before, at, r.state[None], [aimed],
+                                                                                  move)[0]),
                          int(np.sum(~at & after)), int(np.sum(at & ~after))))
-            if planner is not None:
-                valid = calm = 0
-                for _ in range(args.alternatives):
-                    q = planner.sampler.sample(before, at, target, rng, greedy=False,
-                                               greedy_distance=planner.params.greedy_distance,
-                                               random_distance=planner.params.random_distance)
-                    if q is None:
-                        continue
-                    a = planner.engine.push(before, q.start, q.direction, q.max_distance, greedy=False)
-                    if a.valid and a.distance > 0.0:
-                        valid += 1
-                        calm += disturbed_by(before, at, a.state, q.block) == 0
-                alternatives.append((valid, calm))
+            if planner is not None:  # the policy's own random_candidates draw, without its choice
+                pushes = planner.policy.candidates(before, at, target, rng, greedy=False, count=args.alternatives)
+                b = planner.policy.rollouts(before, pushes, greedy=False) if pushes else None
+                ok = np.zeros(0, dtype=bool) if b is None else b.valid & (b.distance > 0.0)
+                calm = 0 if b is None else int(np.sum(ok & (disturbed_blocks(
+                    before, at, b.states, [q.block for q in pushes], move) == 0)))
+                alternatives.append((int(ok.sum()), calm))
     if not rows:
         print("no pushes with states (run logs written with --log-states)")
         return 1

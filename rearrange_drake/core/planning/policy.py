@@ -74,6 +74,16 @@ def disturbance_distances(goal_arrays) -> np.ndarray:
     return np.where(group >= 0, DISTURB_FRACTION * goal_arrays.tolerance[np.maximum(group, 0)], np.inf)
 
 
+def disturbed_blocks(state: np.ndarray, at_goal: np.ndarray, new_states: np.ndarray, targets,
+                     move: np.ndarray) -> np.ndarray:
+    """(B,) the blocks at goal in ``state`` (``at_goal``), other than each push's target, that each of
+    ``new_states`` (B, n, 3) has moved by more than ``move`` (:func:`disturbance_distances`)."""
+    moved = np.hypot(new_states[:, :, 0] - state[:, 0], new_states[:, :, 1] - state[:, 1]) > move
+    moved &= at_goal
+    moved[np.arange(len(new_states)), np.asarray(targets, dtype=np.int64)] = False
+    return moved.sum(axis=1)
+
+
 def random_action_probability(i: int, rho0: float) -> float:
     """ILS annealing (Algorithm 2, lines 5-6): rho = rho0 / i, eps = 1 / (1 + exp(1 / rho)),
     the chance of a *random* action at local-search step i (1-based)."""
@@ -156,7 +166,7 @@ class EpsilonGreedyPolicy:
         return (new_cost <= cost - self.greedy_min_gain
                 or self.goals.num_at_goal(new_state) > self.goals.num_at_goal(state))
 
-    def _candidates(self, state, at_goal, target, rng, *, greedy: bool, count: int) -> list[Push]:
+    def candidates(self, state, at_goal, target, rng, *, greedy: bool, count: int) -> list[Push]:
         """``count`` pushes sampled from ``state`` (greedy or random), less those with no pre-push
         pose and those :attr:`reject` refuses."""
         pushes = []
@@ -171,7 +181,7 @@ class EpsilonGreedyPolicy:
 
     def _best_greedy(self, state, cost, at_goal, target, rng) -> PlanStep | None:
         """The greedy push, of ``greedy_candidates`` sampled, that lowers the cost most."""
-        pushes = self._candidates(state, at_goal, target, rng, greedy=True, count=self.greedy_candidates)
+        pushes = self.candidates(state, at_goal, target, rng, greedy=True, count=self.greedy_candidates)
         if not pushes:
             return None
         step = self._lowest(state, pushes, greedy=True, below=cost - 1e-12, at_goal=at_goal)
@@ -182,10 +192,10 @@ class EpsilonGreedyPolicy:
     def _gentlest_random(self, state, at_goal, target, rng) -> PlanStep | None:
         """The random push, of ``random_candidates`` sampled, that moves the fewest blocks at goal
         other than its target past their disturbance distance (the first sampled of those tied)."""
-        pushes = self._candidates(state, at_goal, target, rng, greedy=False, count=self.random_candidates)
+        pushes = self.candidates(state, at_goal, target, rng, greedy=False, count=self.random_candidates)
         if not pushes:
             return None
-        b = self._rollouts(state, pushes, greedy=False)
+        b = self.rollouts(state, pushes, greedy=False)
         ok = b.valid & (b.distance > 0.0)
         if not ok.any():
             return None
@@ -215,16 +225,13 @@ class EpsilonGreedyPolicy:
     def _disturbed(self, state: np.ndarray, at_goal: np.ndarray, new_states: np.ndarray, targets) -> np.ndarray:
         """(B,) the blocks at goal in ``state``, other than each push's target, that each of
         ``new_states`` (B, n, 3) has moved past their disturbance distance."""
-        moved = np.hypot(new_states[:, :, 0] - state[:, 0], new_states[:, :, 1] - state[:, 1]) > self._disturb_move
-        moved &= at_goal
-        moved[np.arange(len(new_states)), np.asarray(targets, dtype=np.int64)] = False
-        return moved.sum(axis=1)
+        return disturbed_blocks(state, at_goal, new_states, targets, self._disturb_move)
 
     def _penalty(self, state: np.ndarray, at_goal: np.ndarray, new_states: np.ndarray, targets) -> np.ndarray:
         """(B,) ``disturb_penalty`` times :meth:`_disturbed`."""
         return self.disturb_penalty * self._disturbed(state, at_goal, new_states, targets)
 
-    def _rollouts(self, state: np.ndarray, pushes: list[Push], *, greedy: bool):
+    def rollouts(self, state: np.ndarray, pushes: list[Push], *, greedy: bool):
         """``pushes`` rolled out from ``state`` as one batch (steered if ``greedy``)."""
         return self.engine.push_batch(state, np.array([p.start[:2] for p in pushes]),
                                       np.array([p.direction for p in pushes]),
@@ -235,7 +242,7 @@ class EpsilonGreedyPolicy:
         """Of ``pushes``, rolled out from ``state`` as one batch (steered if ``greedy``), the valid
         one that moves the pusher and leaves the lowest cost (under ``below`` if given), or None.
         Given ``at_goal`` (and a ``disturb_penalty``), the cost plus :meth:`_penalty` is compared."""
-        b = self._rollouts(state, pushes, greedy=greedy)
+        b = self.rollouts(state, pushes, greedy=greedy)
         score = b.cost
         if at_goal is not None and self.disturb_penalty > 0.0:
             score = b.cost + self._penalty(state, at_goal, b.states, [p.block for p in pushes])
