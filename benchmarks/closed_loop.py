@@ -111,6 +111,10 @@ VARIANTS = {
     # with the 1 mm penalty on greedy pushes that disturb them
     "gentle-random": {"random_candidates": 16},
     "gentle-random-disturb": {"random_candidates": 16, "disturb_penalty_m": 0.001},
+    # only the random push the loop sends (a plan's head) is the gentlest of 16, with the penalty
+    "gentle-head-disturb": {"head_random_candidates": 16, "disturb_penalty_m": 0.001},
+    # the 1 mm penalty with centred pushes (the Drake plant follows their turning far better)
+    "centre-disturb": {"push_offsets": "centre", "disturb_penalty_m": 0.001},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00

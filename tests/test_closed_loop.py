@@ -719,6 +719,35 @@ def test_the_closed_loop_can_sample_several_random_pushes_whatever_the_problem_s
         ReplanSettings(random_candidates=0)
 
 
+def test_the_closed_loop_can_send_the_gentlest_of_several_random_pushes_and_only_that_one():
+    from rearrange_drake.robot.closed_loop_config import closed_loop_errors
+    from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+    task = fixed_problem(POSES).make_task(0)
+    settings = replan_settings(ClosedLoopConfig(head_random_candidates=16), meters_per_unit=0.00635,
+                               problem=task.problem, table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert settings.head_random_candidates == 16 and settings.random_candidates is None
+    replanner = Replanner(task, replace(settings, first_plan_time_s=1.0, max_iterations=200))
+    assert replanner.planner.policy.random_candidates == 1  # the search's own random pushes: the problem's
+    seen = []
+    plan = replanner.planner.plan
+
+    def recording(*args, **kwargs):
+        seen.append(kwargs.get("head_random_candidates"))
+        return plan(*args, **kwargs)
+
+    replanner.planner.plan = recording
+    decision, _ = replanner.start(task.initial_state)
+    assert decision.kind == "replan"
+    assert seen == [16]
+    assert ReplanSettings().head_random_candidates is None
+    for bad in (0, 2.5, 1000):
+        assert [f for f, _ in closed_loop_errors(ClosedLoopConfig(head_random_candidates=bad))] == [
+            "head_random_candidates"]
+    with pytest.raises(ValueError, match="head_random_candidates"):
+        ReplanSettings(head_random_candidates=0)
+
+
 def test_the_closed_loop_clears_letters_holes_unless_told_to_follow_the_problem():
     from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
     from rearrange_drake.robot.systems.rearrangement_planner import replan_settings

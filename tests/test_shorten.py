@@ -200,6 +200,51 @@ def test_random_candidates_execute_the_random_push_that_disturbs_fewest_placed_b
             check_planner_value("random_candidates", bad)
 
 
+@pytest.mark.parametrize("algorithm", ["ils", "egreedy"])
+def test_head_random_candidates_apply_only_to_random_steps_before_the_plans_first_push(algorithm):
+    """The closed loop sends a plan's head: with ``head_random_candidates`` K, every policy step
+    up to the one that made the plan's first push samples K random pushes if random, and no
+    step after it does (the search's other random pushes stay the policy's); the plan's own
+    first push comes from such a step. Bad K is refused."""
+    task = _task(0, greedy_probability=0.7)
+    planner = Planner(task, algorithm=algorithm)
+    calls = []
+    step = planner.policy.step
+
+    def recording(*args, random_candidates=None, **kwargs):
+        out = step(*args, random_candidates=random_candidates, **kwargs)
+        calls.append((random_candidates, out))
+        return out
+
+    planner.policy.step = recording
+    result = planner.plan(seed=1, max_iterations=400, greedy_head_steps=2, head_random_candidates=8)
+    assert result.steps
+    first = next(i for i, (_, out) in enumerate(calls) if out is result.steps[0])
+    assert all(k == 8 for k, _ in calls[:first + 1])
+    assert first + 1 < len(calls) and all(k is None for k, _ in calls[first + 1:])
+    with pytest.raises(ValueError, match="head_random_candidates"):
+        planner.plan(seed=1, max_iterations=10, head_random_candidates=0)
+
+
+def test_a_shorter_plan_starts_as_the_plans_own_search_did():
+    """Plan shortening re-plans from the start with the plan's ``greedy_head_steps`` and
+    ``head_random_candidates`` (a shorter plan's first push is the one the loop sends), and from
+    later cuts without them."""
+    planner = Planner(_task(0, shorten_time_s=0.5))
+    searches = []
+    search = planner._search
+
+    def recording(policy, x0, rng, **kwargs):
+        searches.append((kwargs["warm_start"], kwargs["greedy_head_steps"], kwargs["head_random_candidates"]))
+        return search(policy, x0, rng, **kwargs)
+
+    planner._search = recording
+    result = planner.plan(seed=0, max_iterations=3000, greedy_head_steps=3, head_random_candidates=4)
+    assert result.solved and len(searches) >= 3  # the plan's search, then the shortening's from cuts
+    assert searches[0][1:] == (3, 4) and searches[1][1:] == (3, 4)  # the plan's own, the one from cut 0
+    assert all(s[1:] == (0, None) for s in searches[2:])
+
+
 def test_prune_drops_a_push_the_plan_does_not_need():
     task = _task(0)
     planner = Planner(task)

@@ -105,6 +105,12 @@ class ClosedLoopConfig:
       which it makes worse at leaving local minima: planar Word-IcRa with 16 and a 1 mm
       ``disturb_penalty_m`` solved 1 of 3 seeds, against 3 of 3 with either alone
       (``benchmarks/closed_loop.md``).
+    - ``head_random_candidates``: random pushes sampled for a random push at the head of a
+      plan, the one the loop sends when no greedy push sampled from the observed state lowers
+      the cost (None: as every random push, ``random_candidates``): the one that moves the
+      fewest placed blocks in the surrogate is sent, while the search's other random pushes,
+      with which it leaves local minima, stay the planner's. A shorter plan found after
+      TERMINAL starts the same way (and with ``greedy_head_steps`` greedy steps).
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
@@ -181,6 +187,7 @@ class ClosedLoopConfig:
     clear_holes: Optional[bool] = True
     greedy_distance_m: Optional[float] = None
     random_candidates: Optional[int] = None
+    head_random_candidates: Optional[int] = None
     planning_clock: Optional[str] = None
     greedy_head_steps: int = 3
     replan_at_random: bool = True
@@ -233,11 +240,13 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("first_estimate_timeout_s")
     nonneg("max_unseen_s", positive=True)
     nonneg("period_s", positive=True)
-    for name in PLANNER_OVERRIDES:  # those under the planner's own names (not ``NAME_m``)
+    # those under the planner's own names (not ``NAME_m``), and one under the rule of another
+    checks = [(name, name) for name in PLANNER_OVERRIDES] + [("head_random_candidates", "random_candidates")]
+    for name, key in checks:
         value = getattr(config, name, None)
         if value is not None:
             try:
-                check_planner_value(name, value)
+                check_planner_value(key, value)
             except ValueError as exc:
                 out.append((name, f"{exc} (or unset)"))
     if config.planning_clock not in (None, "cpu", "wall"):

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import ProblemError
 from ..goals import BalancedGoals
-from ..problem import PlannerParams, Task
+from ..problem import PlannerParams, Task, check_planner_value
 from ..surrogate.base import PushEngine
 from ..surrogate.registry import make_engine
 from .actions import PushSampler
@@ -126,7 +126,8 @@ class Planner:
         return self.compile_time_s
 
     def _search(self, policy: EpsilonGreedyPolicy, x0: np.ndarray, rng: np.random.Generator, *,
-                time_limit_s, max_iterations, progress, keep_states, warm_start, greedy_head_steps=0):
+                time_limit_s, max_iterations, progress, keep_states, warm_start, greedy_head_steps=0,
+                head_random_candidates=None):
         if self.algorithm == "ils":
             return iterated_local_search(policy, x0, rng, rho0=self.params.rho0,
                                          local_search_steps=self.params.local_search_steps, time_limit_s=time_limit_s,
@@ -134,14 +135,17 @@ class Planner:
                                          keep_states=keep_states, warm_start=warm_start,
                                          kick_after_steps=self.params.kick_after_steps,
                                          kick_move=self.params.kick_move,
-                                         greedy_head_steps=greedy_head_steps, clock=self.clock)
+                                         greedy_head_steps=greedy_head_steps,
+                                         head_random_candidates=head_random_candidates, clock=self.clock)
         return epsilon_greedy(policy, x0, rng, greedy_probability=self.params.greedy_probability,
                               time_limit_s=time_limit_s, max_iterations=max_iterations, progress=progress,
                               keep_states=keep_states, warm_start=warm_start,
-                              greedy_head_steps=greedy_head_steps, clock=self.clock)
+                              greedy_head_steps=greedy_head_steps,
+                              head_random_candidates=head_random_candidates, clock=self.clock)
 
     def _shorten(self, x0: np.ndarray, steps: list[PlanStep], *, seed: int, time_limit_s: float,
-                 max_iterations: int | None, keep_states: bool) -> list[PlanStep]:
+                 max_iterations: int | None, keep_states: bool, greedy_head_steps: int = 0,
+                 head_random_candidates: int | None = None) -> list[PlanStep]:
         """A shorter TERMINAL plan than ``steps`` if one is found in ``time_limit_s``.
 
         First, for three quarters of the budget, searches whose greedy steps take the best of
@@ -151,7 +155,9 @@ class Planner:
         than the part it replaces is kept. Then :func:`prune` drops what the best plan does
         not need. With ``max_iterations`` every search and the pruning are capped by it too,
         and each search may use all the time left, so that a run with a generous time limit
-        stays deterministic.
+        stays deterministic. The search from the start takes ``greedy_head_steps`` and
+        ``head_random_candidates`` as the plan's own search did, so that a shorter plan does
+        not start with a push the closed loop would not have sent.
         """
         t0 = self.clock()
         deadline = t0 + time_limit_s
@@ -180,7 +186,8 @@ class Planner:
             alt = self._search(self._shorten_policy, xc, np.random.default_rng([seed, 2, attempt]),
                                time_limit_s=left if max_iterations is not None else 0.5 * left,
                                max_iterations=max_iterations, progress=None, keep_states=keep_states,
-                               warm_start=None)
+                               warm_start=None, greedy_head_steps=0 if cut else greedy_head_steps,
+                               head_random_candidates=None if cut else head_random_candidates)
             if alt.solved and len(alt.steps) < len(best) - cut:
                 best = prefix + list(alt.steps)
             attempt += 1
@@ -191,7 +198,8 @@ class Planner:
     def plan(self, state: np.ndarray | None = None, *, seed: int = 0, time_limit_s: float | None = None,
              max_iterations: int | None = None, progress: ProgressFn | None = None,
              rng: np.random.Generator | None = None, keep_states: bool = True,
-             warm_start: list[PlanStep] | None = None, forbidden=(), greedy_head_steps: int = 0) -> PlanResult:
+             warm_start: list[PlanStep] | None = None, forbidden=(), greedy_head_steps: int = 0,
+             head_random_candidates: int | None = None) -> PlanResult:
         """Plan from ``state`` (default: the task's initial state).
 
         Stops at TERMINAL, after ``time_limit_s`` (default: the problem's limit) of
@@ -204,9 +212,17 @@ class Planner:
         execute from (near) the states they were aborted from. ``greedy_head_steps`` k: the
         search's first k policy steps from ``state`` are greedy (see
         :func:`~rearrange_drake.core.planning.search.iterated_local_search`; 0: the paper's).
+        ``head_random_candidates`` K: a random push before the plan's first executed one is the
+        one of K sampled that disturbs the fewest placed blocks (None: the planner's
+        ``random_candidates``, as every other random push).
         """
         if int(greedy_head_steps) < 0:
             raise ValueError(f"greedy_head_steps must be >= 0, got {greedy_head_steps!r}")
+        if head_random_candidates is not None:
+            try:
+                check_planner_value("random_candidates", head_random_candidates)
+            except ValueError as exc:
+                raise ValueError(f"head_random_candidates {exc} (or None)") from None
         compile_s = self.warmup()
         x0 = np.array(self.task.initial_state if state is None else state, dtype=np.float64)
         if x0.shape != self.task.initial_state.shape:
@@ -219,7 +235,8 @@ class Planner:
         try:
             out = self._search(self.policy, x0, rng, time_limit_s=limit, max_iterations=max_iterations,
                                progress=progress, keep_states=keep_states, warm_start=warm_start,
-                               greedy_head_steps=int(greedy_head_steps))
+                               greedy_head_steps=int(greedy_head_steps),
+                               head_random_candidates=head_random_candidates)
         finally:
             self.policy.reject = None
         elapsed = self.clock() - t0
@@ -229,7 +246,8 @@ class Planner:
         if out.solved and budget > 0 and steps and not forbidden:
             t1 = self.clock()
             shorter = self._shorten(x0, steps, seed=seed, time_limit_s=budget, max_iterations=max_iterations,
-                                    keep_states=keep_states)
+                                    keep_states=keep_states, greedy_head_steps=int(greedy_head_steps),
+                                    head_random_candidates=head_random_candidates)
             shorten_s = self.clock() - t1
             before = len(out.steps)
             if shorter and shorter[-1].state is not None:  # (None: a plan prune could not re-simulate)

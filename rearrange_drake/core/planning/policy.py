@@ -124,9 +124,12 @@ class EpsilonGreedyPolicy:
         self.reject = None  # optional (state, Push) -> bool: pushes never to execute (e.g. aborted by a robot)
 
     def step(self, state: np.ndarray, cost: float, greedy_probability: float,
-             rng: np.random.Generator) -> PlanStep | None:
-        """One policy step from ``state``: the executed push, or None if nothing was executed."""
+             rng: np.random.Generator, *, random_candidates: int | None = None) -> PlanStep | None:
+        """One policy step from ``state``: the executed push, or None if nothing was executed.
+        ``random_candidates``: random pushes sampled if the step is random, instead of
+        :attr:`random_candidates` (None: that; a search's plan head uses it)."""
         self.samples += 1
+        k_random = self.random_candidates if random_candidates is None else int(random_candidates)
         greedy = bool(rng.random() < greedy_probability)
         at_goal, target = self.goals.status(state)
         # a clearing step: a free block in the way pushed out of the path, in full, kept if the cost does not rise
@@ -135,8 +138,8 @@ class EpsilonGreedyPolicy:
             push = self.sampler.sample_clearing(state, at_goal, target, rng, distance=self.random_distance)
         elif greedy and self.greedy_candidates > 1:
             return self._best_greedy(state, cost, at_goal, target, rng)
-        elif not greedy and self.random_candidates > 1:
-            return self._gentlest_random(state, at_goal, target, rng)
+        elif not greedy and k_random > 1:
+            return self._gentlest_random(state, at_goal, target, rng, count=k_random)
         else:
             push = self.sampler.sample(state, at_goal, target, rng, greedy=greedy,
                                        greedy_distance=self.greedy_distance, random_distance=self.random_distance)
@@ -189,10 +192,10 @@ class EpsilonGreedyPolicy:
             return None
         return step
 
-    def _gentlest_random(self, state, at_goal, target, rng) -> PlanStep | None:
-        """The random push, of ``random_candidates`` sampled, that moves the fewest blocks at goal
-        other than its target past their disturbance distance (the first sampled of those tied)."""
-        pushes = self.candidates(state, at_goal, target, rng, greedy=False, count=self.random_candidates)
+    def _gentlest_random(self, state, at_goal, target, rng, *, count: int) -> PlanStep | None:
+        """The random push, of ``count`` sampled, that moves the fewest blocks at goal other
+        than its target past their disturbance distance (the first sampled of those tied)."""
+        pushes = self.candidates(state, at_goal, target, rng, greedy=False, count=count)
         if not pushes:
             return None
         b = self.rollouts(state, pushes, greedy=False)

@@ -95,6 +95,10 @@ class ReplanSettings:
     - ``random_candidates``: the planner's ``random_candidates`` (random pushes sampled per
       random step, the one that disturbs the fewest placed blocks executed) instead of the
       problem's (None: the problem's).
+    - ``head_random_candidates``: K > 1: a random push at the head of a plan (the one the loop
+      sends when no greedy push lowers the cost) is the one of K sampled that disturbs the
+      fewest placed blocks; the search's other random pushes stay the planner's (None: the
+      planner's ``random_candidates``, as every random push).
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
@@ -134,6 +138,7 @@ class ReplanSettings:
     clear_holes: bool | None = None
     greedy_distance: float | None = None
     random_candidates: int | None = None
+    head_random_candidates: int | None = None
     clock: str = "wall"
     greedy_head_steps: int = 0
     replan_at_random: bool = False
@@ -143,9 +148,12 @@ class ReplanSettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0 and not math.isnan(v)):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
-        for name, value in self.planner_overrides().items():
+        checks = [(name, name, value) for name, value in self.planner_overrides().items()]
+        if self.head_random_candidates is not None:  # the rule of the planner's random_candidates
+            checks.append(("head_random_candidates", "random_candidates", self.head_random_candidates))
+        for name, key, value in checks:
             try:
-                check_planner_value(name, value)
+                check_planner_value(key, value)
             except ValueError as exc:
                 raise ValueError(f"{name} {exc} (or None)") from None
         if self.stall_algorithm is not None and self.stall_algorithm not in ALGORITHMS:
@@ -297,7 +305,8 @@ class Replanner:
             result = planner.plan(
                 x, rng=np.random.default_rng([self.seed, replans]), time_limit_s=budget,
                 max_iterations=s.max_iterations, warm_start=list(warm) if self._progress(warm, cost_x) else None,
-                forbidden=forbidden, greedy_head_steps=s.greedy_head_steps)
+                forbidden=forbidden, greedy_head_steps=s.greedy_head_steps,
+                head_random_candidates=s.head_random_candidates)
             steps = tuple(result.steps)
             if not self._progress(steps, cost_x):
                 stalled += 1

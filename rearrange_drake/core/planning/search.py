@@ -136,13 +136,17 @@ def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.rando
                    greedy_probability: float, time_limit_s: float | None, max_iterations: int | None = None,
                    progress: ProgressFn | None = None, keep_states: bool = True,
                    warm_start: list[PlanStep] | None = None, greedy_head_steps: int = 0,
+                   head_random_candidates: int | None = None,
                    clock: Callable[[], float] = time.perf_counter) -> SearchOutcome:
     """Plain epsilon-greedy policy rollout: apply one policy step after another (after the
     pushes of ``warm_start``, which must start from ``state``, if given). ``clock``: the
     seconds ``time_limit_s`` is counted in (wall by default; ``time.process_time`` counts
     this process's CPU). ``greedy_head_steps`` k > 0 (not in the paper): while the plan is
     still empty, its first k policy steps are greedy, so that a plan starts with a random push
-    only when no sampled greedy push lowers the cost (a closed loop executes plans' heads)."""
+    only when no sampled greedy push lowers the cost (a closed loop executes plans' heads).
+    ``head_random_candidates`` K (not in the paper): while the plan is still empty, a random
+    step samples K random pushes and executes the one that disturbs the fewest placed blocks
+    (the policy's ``random_candidates`` for that step; None: the policy's own)."""
     clock = _Clock(time_limit_s, max_iterations, progress, now=clock)
     plan = _Plan(policy.goals, state, keep_states=keep_states)
     if warm_start:
@@ -150,7 +154,8 @@ def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.rando
     while not plan.solved and not clock.out_of_budget():
         clock.iterations += 1
         p = 1.0 if not plan.steps and clock.iterations <= greedy_head_steps else greedy_probability
-        step = policy.step(plan.x, plan.cost, p, rng)
+        step = policy.step(plan.x, plan.cost, p, rng,
+                           random_candidates=None if plan.steps else head_random_candidates)
         if step is not None:
             plan.extend([step], clock)
         clock.report(plan.cost, plan.at_goal, len(plan.steps))
@@ -158,11 +163,13 @@ def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.rando
 
 
 def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rng: np.random.Generator, *,
-                 steps: int, rho0: float, clock: _Clock,
-                 greedy_head_steps: int = 0) -> tuple[list[PlanStep], np.ndarray, float, bool]:
+                 steps: int, rho0: float, clock: _Clock, greedy_head_steps: int = 0,
+                 head_random_candidates: int | None = None) -> tuple[list[PlanStep], np.ndarray, float, bool]:
     """Algorithm 2: an annealing epsilon-greedy rollout of at most ``steps`` policy steps.
     ``greedy_head_steps`` k: the first k steps are greedy and the annealing starts after
-    them (0: the paper's). Returns (pushes, final state, final cost, terminal)."""
+    them (0: the paper's). ``head_random_candidates`` K: a random step before the rollout's
+    first executed push samples K random pushes (the policy's ``random_candidates`` for that
+    step; None: the policy's own). Returns (pushes, final state, final cost, terminal)."""
     goals = policy.goals
     x, c = state, cost
     out: list[PlanStep] = []
@@ -171,7 +178,7 @@ def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rn
             break
         clock.iterations += 1
         eps = 0.0 if i <= greedy_head_steps else random_action_probability(i - greedy_head_steps, rho0)
-        step = policy.step(x, c, 1.0 - eps, rng)
+        step = policy.step(x, c, 1.0 - eps, rng, random_candidates=None if out else head_random_candidates)
         if step is not None:
             out.append(step)
             x, c = step.state, step.cost
@@ -194,6 +201,7 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                           progress: ProgressFn | None = None, keep_states: bool = True,
                           warm_start: list[PlanStep] | None = None, kick_after_steps: int = 0,
                           kick_move: str = "random", greedy_head_steps: int = 0,
+                          head_random_candidates: int | None = None,
                           clock: Callable[[], float] = time.perf_counter) -> SearchOutcome:
     """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
     (or reach TERMINAL); repeat from the end of the kept sequence. ``warm_start``: pushes
@@ -214,7 +222,11 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
     plan still empty) takes its first k policy steps greedy and anneals after them, so that
     the plan's first push is random only when no sampled greedy push lowered the cost. A
     closed loop executes the heads of its plans, and a random head diverges most from the
-    prediction (with the paper's annealing the first push is random with probability 0.36)."""
+    prediction (with the paper's annealing the first push is random with probability 0.36).
+    ``head_random_candidates`` K (not in the paper): such a local search's random steps before
+    its first executed push sample K random pushes and execute the one that disturbs the fewest
+    placed blocks (None: the policy's ``random_candidates``): the random push a closed loop
+    sends is gentle, while the search's other random pushes stay the policy's."""
     clock = _Clock(time_limit_s, max_iterations, progress, now=clock)
     if kick_move not in KICK_MOVES:
         raise ValueError(f"kick_move must be one of {', '.join(KICK_MOVES)}, got {kick_move!r}")
@@ -226,7 +238,8 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
     kicks = 0
     while not plan.solved and not clock.out_of_budget():
         seg, _, cs, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps, rho0=rho0,
-                                            clock=clock, greedy_head_steps=0 if plan.steps else greedy_head_steps)
+                                            clock=clock, greedy_head_steps=0 if plan.steps else greedy_head_steps,
+                                            head_random_candidates=None if plan.steps else head_random_candidates)
         if seg and (terminal or cs < plan.cost):
             plan.extend(seg, clock)
             if plan.at_goal > gain_ref.at_goal or plan.cost < (1.0 - KICK_GAIN) * gain_ref.cost:
@@ -244,7 +257,8 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                 kick = [step] if step is not None else []
             else:
                 kick, _, _, _ = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps,
-                                             rho0=KICK_RHO_FACTOR * rho0, clock=clock)
+                                             rho0=KICK_RHO_FACTOR * rho0, clock=clock,
+                                             head_random_candidates=None if plan.steps else head_random_candidates)
             if kick:
                 plan.extend(kick, clock)
                 if plan.solved or plan.cost < best.cost:

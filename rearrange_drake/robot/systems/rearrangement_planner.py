@@ -49,7 +49,8 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           goal_margin=config.goal_margin_m / mpu, shorten_time_s=config.replan_shorten_time_s,
                           **planner_overrides(config, meters_per_unit=mpu),
                           clock=resolved_planning_clock(config, hardware=hardware),
-                          greedy_head_steps=config.greedy_head_steps, replan_at_random=config.replan_at_random)
+                          greedy_head_steps=config.greedy_head_steps, replan_at_random=config.replan_at_random,
+                          head_random_candidates=config.head_random_candidates)
 
 
 class RearrangementPlanner(PushLoop):
