@@ -80,6 +80,7 @@ def test_a_tiny_run_writes_the_run_log(tmp_path, capsys):
     assert len(pushes) == log["pushes_sent"] == log["pushes_done"] >= 1 and log["pushes_aborted"] == 0
     assert [p["index"] for p in pushes] == list(range(len(pushes)))
     assert pushes[0]["kind"] == "replan" and {p["kind"] for p in pushes} <= {"follow", "repair", "replan"}
+    assert {p["planned_by"] for p in pushes} == {log["algorithm"]}  # no stall_algorithm: one algorithm plans
     for p in pushes:
         assert p["fault"] == "" and p["t_end_s"] > p["t_sent_s"]
         assert 0 <= p["prediction_error_mean_mm"] <= p["prediction_error_max_mm"] < 10.0

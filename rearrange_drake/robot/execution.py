@@ -106,7 +106,7 @@ def push_record_json(r: PushRecord, *, states: bool = False) -> dict:
         "index": r.index, "kind": r.kind, "fault": r.fault, "detail": r.detail, "retries": r.retries,
         "planning_wall_s": _num(r.planning_wall_s, 4),
         "start": [_num(v) for v in r.start], "direction": [_num(v) for v in r.direction],
-        "distance": _num(r.distance), "greedy": r.greedy,
+        "distance": _num(r.distance), "greedy": r.greedy, "planned_by": r.planned_by or None,
         "command": {"start_xy_m": [_num(v) for v in r.command.start_xy_m],
                     "direction": [_num(v) for v in r.command.direction], "distance_m": _num(r.command.distance_m)},
         "t_sent_s": _num(r.t_sent_s, 4), "t_end_s": _num(r.t_end_s, 4),

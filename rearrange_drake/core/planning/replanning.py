@@ -183,7 +183,8 @@ class Decision:
     predicted state after it), solved, or failed (``reason`` says why). ``plan`` holds the
     pushes after ``step`` (the rest of the current plan). ``planning_wall_s``: time spent
     deciding; ``deviation`` / ``deviation_rad``: the observed error against the last prediction
-    (NaN when there was none).
+    (NaN when there was none); ``algorithm``: the algorithm (``ils`` / ``egreedy``) of the plan
+    ``step`` comes from ('' with no step).
     """
 
     kind: str
@@ -197,13 +198,15 @@ class Decision:
     forbidden: tuple[Forbidden, ...] = ()
     replans: int = 0
     repairs: int = 0
+    algorithm: str = ""
 
 
 @dataclass(frozen=True)
 class LoopMemory:
     """What the replanner carries from one boundary to the next (immutable, so that it can
     live in a simulator's state): the rest of the plan, the push just sent, forbidden pushes,
-    the count of consecutive stalled replans, and the replan / repair counters."""
+    the count of consecutive stalled replans, the replan / repair counters, and the algorithm
+    of the plan being followed."""
 
     plan: tuple[PlanStep, ...] = ()
     sent: PlanStep | None = None
@@ -212,6 +215,7 @@ class LoopMemory:
     replans: int = 0
     repairs: int = 0
     planned_once: bool = False
+    algorithm: str = ""
 
 
 class Replanner:
@@ -274,6 +278,7 @@ class Replanner:
             return d, replace(mem, plan=(), sent=None, forbidden=forbidden)
         plan = mem.plan
         kind = None
+        algorithm = mem.algorithm  # a followed or repaired plan keeps its algorithm
         if outcome == "done" and mem.sent is not None and mem.sent.state is not None:
             pos, yaw = pose_errors(self.task, x, mem.sent.state)
             dev, dev_rad = float(pos.max()), float(yaw.max())
@@ -302,6 +307,7 @@ class Replanner:
             budget = s.first_plan_time_s if not mem.planned_once else self._replan_budget(stalled)
             planner = self.stall_planner if stalled else self.planner
             planner.params = self._params[mem.planned_once]
+            algorithm = planner.algorithm
             result = planner.plan(
                 x, rng=np.random.default_rng([self.seed, replans]), time_limit_s=budget,
                 max_iterations=s.max_iterations, warm_start=list(warm) if self._progress(warm, cost_x) else None,
@@ -329,9 +335,9 @@ class Replanner:
         step, rest = plan[0], tuple(plan[1:])
         wall = time.perf_counter() - t0
         d = Decision(kind, step=step, plan=rest, planning_wall_s=wall, deviation=dev, deviation_rad=dev_rad,
-                     stalled=stalled, forbidden=forbidden, replans=replans, repairs=repairs)
+                     stalled=stalled, forbidden=forbidden, replans=replans, repairs=repairs, algorithm=algorithm)
         return d, LoopMemory(plan=rest, sent=step, forbidden=forbidden, stalled=stalled, replans=replans,
-                             repairs=repairs, planned_once=True)
+                             repairs=repairs, planned_once=True, algorithm=algorithm)
 
     def _decide_again(self, x, mem, forbidden, stalled, replans, repairs, wall, dev, dev_rad):
         """No push at all was found: retry planning immediately (the stall counter bounds it)."""

@@ -94,7 +94,8 @@ class PushRecord:
     (n, 3): the observation the push was decided from; ``lost`` / ``gained``: ids of the blocks
     the push took out of / brought within their goals' tolerance (``before`` against
     ``observed``), and ``lost_unpredicted``: those of ``lost`` that ``predicted`` still had at
-    goal (:func:`goal_changes`).
+    goal (:func:`goal_changes`); ``planned_by``: the algorithm of the plan the push came from
+    ('' where the loop does not say, e.g. a replayed plan).
     """
 
     index: int
@@ -122,6 +123,7 @@ class PushRecord:
     lost: tuple = ()
     gained: tuple = ()
     lost_unpredicted: tuple = ()
+    planned_by: str = ""
 
 
 def goal_changes(goals: Goals, block_ids, before: np.ndarray, observed: np.ndarray,
@@ -226,6 +228,10 @@ class PushLoop(LeafSystem):
     def counters(self, memory) -> tuple[int, int]:
         """(replans, repairs) so far, for the status."""
         return 0, 0
+
+    def planned_by(self, memory) -> str:
+        """The algorithm of the plan the push just decided comes from, for its record ('': none said)."""
+        return ""
 
     def _over_time(self, t: float) -> bool:
         return t + self.so_far.sim_time_s > self.max_sim_time_s
@@ -424,7 +430,8 @@ class PushLoop(LeafSystem):
         record = PushRecord(index=cmd.id, kind=kind, command=cmd, start=tuple(float(v) for v in push.start),
                             direction=tuple(float(v) for v in push.direction), distance=float(step.distance),
                             planning_wall_s=float(wall_s), predicted=step.state, t_sent_s=t,
-                            greedy=bool(push.greedy), before=np.array(x, dtype=np.float64))
+                            greedy=bool(push.greedy), before=np.array(x, dtype=np.float64),
+                            planned_by=self.planned_by(memory))
         status = replace(status, mode="executing", pushes_sent=status.pushes_sent + 1, reason=reason)
         return replace(s, phase="executing", command=cmd, status=status, records=s.records + (record,))
 

@@ -107,5 +107,8 @@ class RearrangementPlanner(PushLoop):
     def counters(self, memory):
         return (memory.replans, memory.repairs) if memory is not None else (0, 0)
 
+    def planned_by(self, memory) -> str:
+        return memory.algorithm if memory is not None else ""
+
 
 __all__ = ["RearrangementPlanner", "replan_settings"]
