@@ -183,7 +183,8 @@ def cmd_progress(args) -> int:
     ``gained``, ``lost_unpredicted``) count those blocks, and how many of the lost ones the
     surrogate's prediction still had at goal; older logs count the net change of each push
     (and the unpredicted losses of the pushes that name them). ``--first N``: only the first N pushes of each log (to compare
-    runs of different lengths). ``--by-algorithm``: split each kind by the algorithm that planned
+    runs of different lengths); ``--from N``: only the pushes from push N on (e.g. after the push a
+    resumed copy of the run branched at). ``--by-algorithm``: split each kind by the algorithm that planned
     the push (the log's ``planned_by``; logs written before it was recorded: ``?``)."""
     print("| log | pushes | kind | pushes of the kind | net change at goal | gained | lost | pushes that lost | "
           "lost, not predicted |")
@@ -194,6 +195,9 @@ def cmd_progress(args) -> int:
         prev, by = 0, {}
         for p in pushes:
             if p.get("objects_at_goal") is None:
+                continue
+            if p.get("index", 0) < args.start:
+                prev = p["objects_at_goal"]
                 continue
             key = f"{'greedy' if p.get('greedy') else 'random'}, {p.get('kind')}"
             if args.by_algorithm:
@@ -436,6 +440,8 @@ def main(argv=None) -> int:
                                         "repair / replan)")
     q.add_argument("logs", nargs="+")
     q.add_argument("--first", type=int, default=0, help="only each log's first N pushes (0: all)")
+    q.add_argument("--from", dest="start", type=int, default=0, metavar="N",
+                   help="only the pushes from push N on (0: all)")
     q.add_argument("--by-algorithm", action="store_true", help="split by the algorithm that planned each push")
     q.set_defaults(func=cmd_progress)
     n = sub.add_parser("lengths", help="pushes by the distance travelled: prediction error, blocks gained and lost")
