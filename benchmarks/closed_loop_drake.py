@@ -186,19 +186,20 @@ def cmd_progress(args) -> int:
     runs of different lengths); ``--from N``: only the pushes from push N on (e.g. after the push a
     resumed copy of the run branched at). ``--by-algorithm``: split each kind by the algorithm that planned
     the push (the log's ``planned_by``; logs written before it was recorded: ``?``)."""
-    print("| log | pushes | kind | pushes of the kind | net change at goal | gained | lost | pushes that lost | "
+    print("| log | pushes counted | kind | pushes of the kind | net change at goal | gained | lost | pushes that lost | "
           "lost, not predicted |")
     print("|---|---|---|---|---|---|---|---|---|")
     for path in args.logs:
         log = json.loads(Path(path).read_text())
         pushes = log.get("pushes", [])[:args.first] if args.first else log.get("pushes", [])
-        prev, by = 0, {}
+        prev, by, counted = 0, {}, 0
         for p in pushes:
             if p.get("objects_at_goal") is None:
                 continue
             if p.get("index", 0) < args.start:
                 prev = p["objects_at_goal"]
                 continue
+            counted += 1
             key = f"{'greedy' if p.get('greedy') else 'random'}, {p.get('kind')}"
             if args.by_algorithm:
                 key += f", {p.get('planned_by') or '?'}"
@@ -214,7 +215,7 @@ def cmd_progress(args) -> int:
             logged = [c[2] for c in v if c[2] is not None]
             unpredicted = str(sum(logged)) if len(logged) == len(v) else (
                 f"{sum(logged)} (of {len(logged)} pushes logged)" if logged else "–")
-            print(f"| {Path(path).stem} | {len(pushes)} | {key} | {len(v)} | {gained - lost:+d} | {gained} | {lost} | "
+            print(f"| {Path(path).stem} | {counted} | {key} | {len(v)} | {gained - lost:+d} | {gained} | {lost} | "
                   f"{sum(1 for c in v if c[1] > 0)} | {unpredicted} |")
     return 0
 
