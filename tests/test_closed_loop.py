@@ -365,16 +365,16 @@ def test_replans_after_a_stall_use_the_stall_algorithm_until_one_gets_somewhere(
 
     r.planner.plan, r.stall_planner.plan = planned_by("egreedy"), planned_by("ils")
     d, mem = r.start(task.initial_state)  # egreedy stalls: the least bad push is sent
-    assert d.kind == "replan" and mem.stalled == 1 and d.algorithm == mem.algorithm == "egreedy"
+    assert d.kind == "replan" and mem.stalled == 1 and mem.algorithm == "egreedy"
     d, mem = r.after_push(task.initial_state, mem, aborted=False)  # ILS, stalls again
-    assert mem.stalled == 2 and d.algorithm == "ils"
+    assert mem.stalled == 2 and mem.algorithm == "ils"
     d, mem = r.after_push(task.initial_state, mem, aborted=False)  # ILS gets somewhere
-    assert mem.stalled == 0 and d.step is found[0] and d.algorithm == "ils"
+    assert mem.stalled == 0 and d.step is found[0] and mem.algorithm == "ils"
     # its plan followed: the pushes say ILS planned them
     d, mem = r.after_push(found[0].state, mem, aborted=False)
-    assert d.kind == "follow" and d.step is found[1] and d.algorithm == mem.algorithm == "ils"
+    assert d.kind == "follow" and d.step is found[1] and mem.algorithm == "ils"
     d, mem = r.after_push(task.initial_state, replace(mem, plan=()), aborted=False)  # back to egreedy
-    assert calls == ["egreedy", "ils", "ils", "egreedy"] and d.algorithm == "egreedy"
+    assert calls == ["egreedy", "ils", "ils", "egreedy"] and mem.algorithm == "egreedy"
     # unset: the replans after a stall use the loop's own algorithm
     plain = replanner(task, algorithm="egreedy")
     assert plain.stall_planner is plain.planner

@@ -266,6 +266,32 @@ def test_prune_drops_a_push_the_plan_does_not_need():
     assert len(again) == len(pruned) and goals.is_terminal(again[-1].state)
 
 
+def test_prune_with_a_greedy_head_never_leaves_a_random_push_first():
+    task = _task(0, shorten_time_s=0.0)
+    planner = Planner(task)
+    goals, x0 = Goals(task), task.initial_state
+    result = planner.plan(seed=2, max_iterations=3000)
+    assert result.solved and not result.steps[0].push.greedy  # a plan that starts random
+    # greedy pushes from the start put in front of it, until one the plain pruning drops
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        head = planner.policy.step(x0, goals.cost(x0), 1.0, rng)
+        if head is None:
+            continue
+        padded = resimulate(planner.engine, goals, x0, [head] + list(result.steps))
+        if not (padded and padded[0].push == head.push and goals.is_terminal(padded[-1].state)):
+            continue
+        plain, _ = prune(planner.engine, goals, x0, padded, time_limit_s=30)
+        if not plain[0].push.greedy:
+            break
+    else:
+        pytest.fail("no greedy head found that the plain pruning drops")
+    guarded, _ = prune(planner.engine, goals, x0, padded, time_limit_s=30, greedy_head=True)
+    assert guarded[0].push == head.push  # kept: dropping it would leave the random push first
+    again = resimulate(planner.engine, goals, x0, guarded)
+    assert len(again) == len(guarded) and goals.is_terminal(again[-1].state)
+
+
 def test_planner_shortens_within_its_budget():
     task = _task(1, shorten_time_s=5.0)
     result = Planner(task).plan(seed=1, time_limit_s=20)

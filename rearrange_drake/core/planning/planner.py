@@ -156,8 +156,9 @@ class Planner:
         not need. With ``max_iterations`` every search and the pruning are capped by it too,
         and each search may use all the time left, so that a run with a generous time limit
         stays deterministic. The search from the start takes ``greedy_head_steps`` and
-        ``head_random_candidates`` as the plan's own search did, so that a shorter plan does
-        not start with a push the closed loop would not have sent.
+        ``head_random_candidates`` as the plan's own search did, and with either set the
+        pruning never leaves a random push at the head, so that a shorter plan does not start
+        with a push the closed loop would not have sent.
         """
         t0 = self.clock()
         deadline = t0 + time_limit_s
@@ -192,7 +193,8 @@ class Planner:
                 best = prefix + list(alt.steps)
             attempt += 1
         best, _ = prune(self.engine, goals, x0, best, time_limit_s=deadline - self.clock(),
-                        max_tries=max_iterations, keep_states=keep_states, clock=self.clock)
+                        max_tries=max_iterations, keep_states=keep_states, clock=self.clock,
+                        greedy_head=greedy_head_steps > 0 or head_random_candidates is not None)
         return best
 
     def plan(self, state: np.ndarray | None = None, *, seed: int = 0, time_limit_s: float | None = None,

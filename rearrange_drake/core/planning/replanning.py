@@ -183,8 +183,7 @@ class Decision:
     predicted state after it), solved, or failed (``reason`` says why). ``plan`` holds the
     pushes after ``step`` (the rest of the current plan). ``planning_wall_s``: time spent
     deciding; ``deviation`` / ``deviation_rad``: the observed error against the last prediction
-    (NaN when there was none); ``algorithm``: the algorithm (``ils`` / ``egreedy``) of the plan
-    ``step`` comes from ('' with no step).
+    (NaN when there was none).
     """
 
     kind: str
@@ -198,7 +197,6 @@ class Decision:
     forbidden: tuple[Forbidden, ...] = ()
     replans: int = 0
     repairs: int = 0
-    algorithm: str = ""
 
 
 @dataclass(frozen=True)
@@ -335,7 +333,7 @@ class Replanner:
         step, rest = plan[0], tuple(plan[1:])
         wall = time.perf_counter() - t0
         d = Decision(kind, step=step, plan=rest, planning_wall_s=wall, deviation=dev, deviation_rad=dev_rad,
-                     stalled=stalled, forbidden=forbidden, replans=replans, repairs=repairs, algorithm=algorithm)
+                     stalled=stalled, forbidden=forbidden, replans=replans, repairs=repairs)
         return d, LoopMemory(plan=rest, sent=step, forbidden=forbidden, stalled=stalled, replans=replans,
                              repairs=repairs, planned_once=True, algorithm=algorithm)
 

@@ -40,13 +40,15 @@ def resimulate(engine: PushEngine, goals: Goals, x: np.ndarray, steps, *,
 
 
 def prune(engine: PushEngine, goals: Goals, x0: np.ndarray, steps, *, time_limit_s: float,
-          max_tries: int | None = None, keep_states: bool = True,
+          max_tries: int | None = None, keep_states: bool = True, greedy_head: bool = False,
           clock: Callable[[], float] = time.perf_counter) -> tuple[list[PlanStep], int]:
     """Drop, last push first, each push of a TERMINAL plan whose removal (the rest of the
     plan re-simulated without it) still reaches TERMINAL, until every push has been tried,
     ``time_limit_s`` (seconds of ``clock``, wall by default) is spent or ``max_tries``
     removals were tried. A plan that is not TERMINAL is returned as it is. Returns (the plan,
-    the number of removals tried).
+    the number of removals tried). ``greedy_head``: the first push is dropped only where the
+    push that then starts the plan is greedy (a closed loop sends a plan's first push, and
+    plans it to start greedy).
 
     Each try re-simulates the pushes after the one dropped, so a full pass costs about
     N^2 / 2 rollouts for N pushes; going backwards tries the cheap ones first.
@@ -61,7 +63,9 @@ def prune(engine: PushEngine, goals: Goals, x0: np.ndarray, steps, *, time_limit
         xi = x0 if i == 0 else plan[i - 1].state
         rest = resimulate(engine, goals, xi, plan[i + 1:])
         tries += 1
-        if (goals.is_terminal(rest[-1].state) if rest else goals.is_terminal(xi)) and len(rest) < len(plan) - i:
+        head_ok = not (greedy_head and i == 0 and rest and not rest[0].push.greedy)
+        if (goals.is_terminal(rest[-1].state) if rest else goals.is_terminal(xi)) and len(rest) < len(plan) - i \
+                and head_ok:
             plan = plan[:i] + rest
         i = min(i, len(plan)) - 1
     if not keep_states:
