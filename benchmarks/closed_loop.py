@@ -115,6 +115,11 @@ VARIANTS = {
     "gentle-head-disturb": {"head_random_candidates": 16, "disturb_penalty_m": 0.001},
     # the 1 mm penalty with centred pushes (the Drake plant follows their turning far better)
     "centre-disturb": {"push_offsets": "centre", "disturb_penalty_m": 0.001},
+    # a replan's first greedy push: of 8 sampled, the one the arm reaches soonest (a quarter
+    # turn of the fence counted as 0.35 m of transit; the default since 2026-12-25), and the
+    # default before it (every greedy push the paper's)
+    "head-transit": {"head_turn_cost_m_per_rad": 0.35, "head_greedy_candidates": 8},
+    "head-transit-off": {"head_turn_cost_m_per_rad": None},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00
@@ -177,6 +182,7 @@ def run_one(spec: dict) -> dict:
     """Run one (problem, seed, mode, variant) and return its record."""
     from rearrange_drake.core.goals import Goals
     from rearrange_drake.core.planning.planner import Planner
+    from rearrange_drake.core.planning.transit import fence_turn_rad
     from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.robot.scenario import LoadScenario
     from rearrange_drake.robot.station_spec import ResolveStationSpec
@@ -243,6 +249,11 @@ def run_one(spec: dict) -> dict:
         "replans": int(status.replans),
         "repairs": int(status.repairs),
         "random_pushes": sum(1 for r in recs if not r.greedy),
+        # pushes whose fence is turned by more than 45 degrees from the push sent before
+        "quarter_turns": sum(1 for a, b in zip(recs, recs[1:]) if fence_turn_rad(a.direction, b.direction) > math.pi / 4),
+        "transit_m": round(sum(math.hypot(b.start[0] - a.start[0] - a.direction[0] * a.distance,
+                                          b.start[1] - a.start[1] - a.direction[1] * a.distance)
+                               for a, b in zip(recs, recs[1:])) * mpu, 4),
         "unconfirmed": int(status.unconfirmed),
         "kinds": dict(kinds),
         "faults": dict(faults),

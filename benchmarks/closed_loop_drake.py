@@ -15,6 +15,7 @@ Two runs at a time by default (one per core). Example, from the repository root:
     python benchmarks/closed_loop_drake.py progress benchmarks/results/closed_loop_drake_runs/word-icra-apriltag-*.json
     python benchmarks/closed_loop_drake.py disturbances benchmarks/results/closed_loop_drake_runs/word-icra-ground_truth-2.json
     python benchmarks/closed_loop_drake.py lengths benchmarks/results/closed_loop_drake_runs/word-icra-*-2*.json
+    python benchmarks/closed_loop_drake.py motion benchmarks/results/closed_loop_drake_runs/sorting-32-apriltag-*.json
 
 The report compares with the paper's Table IV (real robot, epsilon-greedy, 30-minute cap:
 Sorting-32 5/5, Word-IcRa 3/5).
@@ -217,6 +218,63 @@ def cmd_progress(args) -> int:
                 f"{sum(logged)} (of {len(logged)} pushes logged)" if logged else "–")
             print(f"| {Path(path).stem} | {counted} | {key} | {len(v)} | {gained - lost:+d} | {gained} | {lost} | "
                   f"{sum(1 for c in v if c[1] > 0)} | {unpredicted} |")
+    return 0
+
+
+def cmd_motion(args) -> int:
+    """Per run log, the simulated time of each push's motion (``t_end_s - t_sent_s``: transit,
+    descent, push, lift, back-offs), median / p90 / total, over all its pushes and split by the
+    fence's turn from the push before (more than 45 degrees: a quarter turn of the wrist), and
+    the transit between pushes (from where one ended to where the next started; problem units
+    scaled by the log's ``units``). ``--fit``: a least-squares fit, over the pushes of all the
+    logs that had no fault or back-off, of the motion time on the transit distance, the fence's
+    turn and the distance pushed."""
+    import math
+    import statistics
+
+    from rearrange_drake.core.planning.transit import fence_turn_rad
+
+    def q(v, f):
+        if not v:
+            return "–"
+        v = sorted(v)
+        return f"{v[min(len(v) - 1, int(round(f * (len(v) - 1))))]:.2f}"
+
+    rows, times = [], []  # (1, transit mm, turn rad, pushed mm), motion s: for --fit
+    print("| log | pushes | motion median / p90 (s) | motion total (s) | quarter turns | "
+          "same axis: median (s) | quarter turn: median (s) | transit median (mm) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for path in args.logs:
+        log = json.loads(Path(path).read_text())
+        pushes = [p for p in log.get("pushes", []) if p.get("t_end_s") is not None]
+        if args.first:
+            pushes = pushes[:args.first]
+        mm = 1000.0 * float((log.get("units") or {}).get("meters_per_unit", 0.001))
+        motion = [p["t_end_s"] - p["t_sent_s"] for p in pushes]
+        same, turn, transit = [], [], []
+        for a, b in zip(pushes, pushes[1:]):
+            m = b["t_end_s"] - b["t_sent_s"]
+            (turn if fence_turn_rad(a["direction"], b["direction"]) > math.pi / 4 else same).append(m)
+            ex = a["start"][0] + a["direction"][0] * a["distance"]
+            ey = a["start"][1] + a["direction"][1] * a["distance"]
+            transit.append(math.hypot(b["start"][0] - ex, b["start"][1] - ey) * mm)
+        med = (lambda v: f"{statistics.median(v):.2f}" if v else "–")
+        print(f"| {Path(path).stem} | {len(pushes)} | {med(motion)} / {q(motion, 0.9)} | {sum(motion):.1f} | "
+              f"{len(turn)} of {len(turn) + len(same)} | {med(same)} | {med(turn)} | {med(transit)} |")
+        for a, b in zip(pushes, pushes[1:]):
+            if not b.get("fault") and not b.get("retries"):
+                ex = a["start"][0] + a["direction"][0] * a["distance"]
+                ey = a["start"][1] + a["direction"][1] * a["distance"]
+                rows.append([1.0, math.hypot(b["start"][0] - ex, b["start"][1] - ey) * mm,
+                             fence_turn_rad(a["direction"], b["direction"]), b["distance"] * mm])
+                times.append(b["t_end_s"] - b["t_sent_s"])
+    if args.fit and len(rows) >= 4:
+        import numpy as np
+        c, *_ = np.linalg.lstsq(np.array(rows), np.array(times), rcond=None)
+        resid = np.array(times) - np.array(rows) @ c
+        print(f"\nleast squares over {len(rows)} pushes without faults or back-offs: motion (s) = {c[0]:.3f} "
+              f"+ {c[1] * 100:.3f} per 100 mm of transit + {c[2]:.3f} per rad of fence turn "
+              f"+ {c[3] * 100:.3f} per 100 mm pushed (residual std {resid.std():.3f} s)")
     return 0
 
 
@@ -451,6 +509,11 @@ def main(argv=None) -> int:
                    help="bin edges of the distance travelled (problem units, comma-separated)")
     n.add_argument("--by-kind", action="store_true", help="split greedy pushes into followed and replanned")
     n.set_defaults(func=cmd_lengths)
+    o = sub.add_parser("motion", help="simulated time per push's motion, split by the fence's quarter turns")
+    o.add_argument("logs", nargs="+")
+    o.add_argument("--first", type=int, default=0, help="only each log's first N pushes (0: all)")
+    o.add_argument("--fit", action="store_true", help="fit motion time to transit, fence turn and push distance")
+    o.set_defaults(func=cmd_motion)
     w = sub.add_parser("losses", help="blocks at goal lost, by how the pusher's sweep met them and whether the "
                                       "prediction moved them (logs with --log-states)")
     w.add_argument("logs", nargs="+")

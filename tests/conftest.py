@@ -35,6 +35,20 @@ def make_problem(blocks, goals, *, initial=None, workspace=(40, 40), oob=2, push
     return parse_problem(data, source="<test>")
 
 
+TWO_CLASS_SORT = [{"name": "red", "count": 4}, {"name": "blue", "count": 4}]
+TWO_CLASS_GOALS = [{"blocks": {"class": "red"}, "type": "euclidean", "points": [[9, 0, 0]], "weights": [1, 1, 0],
+                    "tolerance": 9},
+                   {"blocks": {"class": "blue"}, "type": "euclidean", "points": [[-9, 0, 0]], "weights": [1, 1, 0],
+                    "tolerance": 9}]
+
+
+def two_class_sort_task(seed=0, **planner):
+    """Four red and four blue blocks sorted to regions of radius 9 at (+-9, 0) (d_g 20, d_r 4, no
+    plan shortening unless ``planner`` sets it), for planner tests."""
+    return make_problem(TWO_CLASS_SORT, TWO_CLASS_GOALS, planner={"greedy_distance": 20, "random_distance": 4,
+                                                                  "shorten_time_s": 0, **planner}).make_task(seed)
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

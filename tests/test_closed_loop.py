@@ -566,7 +566,11 @@ def test_averaging_the_estimates_after_each_push_cuts_the_observation_noise():
     # the world executes on the planner's own surrogate, so an observation's error against the
     # prediction is the observation noise alone (1 mm per frame, a frame every 0.1 s)
     task = small_paper_problem().make_task(0)
-    fast = dict(first_plan_time_s=30.0, replan_time_s=30.0, max_iterations=200, deviation_m=math.inf)
+    # head_turn_cost_m_per_rad None: two single runs are compared, and the default's choice of a
+    # replan's head changes the observe-0 run's replan and so its error median (2.3 against 3.3 mm
+    # at seed 0), not what averaging does to the noise
+    fast = dict(first_plan_time_s=30.0, replan_time_s=30.0, max_iterations=200, deviation_m=math.inf,
+                head_turn_cost_m_per_rad=None)
     errors, per_push_s = {}, {}
     for observe_s in (0.0, 1.0):
         status, loop, final, sim_s = run_planar(task, config=ClosedLoopConfig(observe_s=observe_s, **fast),

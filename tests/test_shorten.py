@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import make_problem
+from conftest import two_class_sort_task
 from rearrange_drake.core.goals import Goals
 from rearrange_drake.core.planning.actions import Push
 from rearrange_drake.core.planning.metrics import path_lengths
@@ -17,16 +17,7 @@ from rearrange_drake.core.planning.policy import PlanStep
 from rearrange_drake.core.planning.shorten import prune, resimulate
 from rearrange_drake.core.problem import check_planner_value
 
-SORT = [{"name": "red", "count": 4}, {"name": "blue", "count": 4}]
-GOALS = [{"blocks": {"class": "red"}, "type": "euclidean", "points": [[9, 0, 0]], "weights": [1, 1, 0],
-          "tolerance": 9},
-         {"blocks": {"class": "blue"}, "type": "euclidean", "points": [[-9, 0, 0]], "weights": [1, 1, 0],
-          "tolerance": 9}]
-
-
-def _task(seed=0, **planner):
-    return make_problem(SORT, GOALS, planner={"greedy_distance": 20, "random_distance": 4,
-                                                        "shorten_time_s": 0, **planner}).make_task(seed)
+_task = two_class_sort_task
 
 
 def test_best_of_k_greedy_step_executes_the_lowest_cost_candidate():

@@ -111,6 +111,14 @@ class ClosedLoopConfig:
       fewest placed blocks in the surrogate is sent, while the search's other random pushes,
       with which it leaves local minima, stay the planner's. A shorter plan found after
       TERMINAL starts the same way (and with ``greedy_head_steps`` greedy steps).
+    - ``head_turn_cost_m_per_rad`` and ``head_greedy_candidates`` K: set, the first greedy push
+      of a replan is, of K greedy pushes sampled from the observed state that lower the cost,
+      the one the arm reaches soonest from where its last push ended: the least transit
+      distance plus ``head_turn_cost_m_per_rad`` times the fence's turn (a quarter turn of the
+      wrist costs about as much as 0.35 m of transit on the iiwa, the default;
+      ``benchmarks/push_cycle.md``). A replan warm-started from the rest of the plan starts
+      with one of that plan's next K pushes, or a greedy push put before them, where that leaves
+      the warm start as good. None: as every greedy push (the paper's).
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
@@ -188,6 +196,8 @@ class ClosedLoopConfig:
     greedy_distance_m: Optional[float] = None
     random_candidates: Optional[int] = None
     head_random_candidates: Optional[int] = None
+    head_turn_cost_m_per_rad: Optional[float] = 0.35
+    head_greedy_candidates: int = 8
     planning_clock: Optional[str] = None
     greedy_head_steps: int = 3
     replan_at_random: bool = True
@@ -233,6 +243,7 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("prepush_clearance_m", allow_none=True)
     nonneg("disturb_penalty_m", allow_none=True)
     nonneg("greedy_distance_m", allow_none=True, positive=True)
+    nonneg("head_turn_cost_m_per_rad", allow_none=True)
     nonneg("settle_s")
     nonneg("observe_s", allow_none=True)
     nonneg("confirm_s")
@@ -256,6 +267,9 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     for name in ("repair", "replan_at_random", "estimate_while_pushing"):
         if not isinstance(getattr(config, name), bool):
             out.append((name, f"must be true or false, got {getattr(config, name)!r}"))
+    hk = config.head_greedy_candidates
+    if not (isinstance(hk, int) and not isinstance(hk, bool) and 1 <= hk <= 256):
+        out.append(("head_greedy_candidates", f"must be an integer >= 1 and <= 256, got {hk!r}"))
     for name in ("max_stalled_replans", "max_pushes"):
         v = getattr(config, name)
         if not (isinstance(v, int) and v >= 1):

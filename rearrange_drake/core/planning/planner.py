@@ -30,6 +30,7 @@ from .policy import EpsilonGreedyPolicy, PlanStep
 from .search import ProgressFn, epsilon_greedy, iterated_local_search
 from .shapes import goal_shapes
 from .shorten import prune, resimulate
+from .transit import HeadTransit
 
 ALGORITHMS = ("ils", "egreedy")
 """The planning algorithms by name (what ``Planner(algorithm=...)`` and the command line accept):
@@ -145,7 +146,7 @@ class Planner:
 
     def _shorten(self, x0: np.ndarray, steps: list[PlanStep], *, seed: int, time_limit_s: float,
                  max_iterations: int | None, keep_states: bool, greedy_head_steps: int = 0,
-                 head_random_candidates: int | None = None) -> list[PlanStep]:
+                 head_random_candidates: int | None = None, head_transit: HeadTransit | None = None) -> list[PlanStep]:
         """A shorter TERMINAL plan than ``steps`` if one is found in ``time_limit_s``.
 
         First, for three quarters of the budget, searches whose greedy steps take the best of
@@ -155,8 +156,9 @@ class Planner:
         than the part it replaces is kept. Then :func:`prune` drops what the best plan does
         not need. With ``max_iterations`` every search and the pruning are capped by it too,
         and each search may use all the time left, so that a run with a generous time limit
-        stays deterministic. The search from the start takes ``greedy_head_steps`` and
-        ``head_random_candidates`` as the plan's own search did, and with either set the
+        stays deterministic. The search from the start takes ``greedy_head_steps``,
+        ``head_random_candidates`` and ``head_transit`` as the plan's own search did, and with
+        either of the first two set the
         pruning never leaves a random push at the head, so that a shorter plan does not start
         with a push the closed loop would not have sent.
         """
@@ -184,11 +186,15 @@ class Planner:
             if len(prefix) != cut:  # (the engine is deterministic: a plan re-simulates to itself)
                 break
             xc = prefix[-1].state if prefix else x0
-            alt = self._search(self._shorten_policy, xc, np.random.default_rng([seed, 2, attempt]),
-                               time_limit_s=left if max_iterations is not None else 0.5 * left,
-                               max_iterations=max_iterations, progress=None, keep_states=keep_states,
-                               warm_start=None, greedy_head_steps=0 if cut else greedy_head_steps,
-                               head_random_candidates=None if cut else head_random_candidates)
+            self._shorten_policy.head_transit = None if cut else head_transit
+            try:
+                alt = self._search(self._shorten_policy, xc, np.random.default_rng([seed, 2, attempt]),
+                                   time_limit_s=left if max_iterations is not None else 0.5 * left,
+                                   max_iterations=max_iterations, progress=None, keep_states=keep_states,
+                                   warm_start=None, greedy_head_steps=0 if cut else greedy_head_steps,
+                                   head_random_candidates=None if cut else head_random_candidates)
+            finally:
+                self._shorten_policy.head_transit = None
             if alt.solved and len(alt.steps) < len(best) - cut:
                 best = prefix + list(alt.steps)
             attempt += 1
@@ -201,7 +207,7 @@ class Planner:
              max_iterations: int | None = None, progress: ProgressFn | None = None,
              rng: np.random.Generator | None = None, keep_states: bool = True,
              warm_start: list[PlanStep] | None = None, forbidden=(), greedy_head_steps: int = 0,
-             head_random_candidates: int | None = None) -> PlanResult:
+             head_random_candidates: int | None = None, head_transit: HeadTransit | None = None) -> PlanResult:
         """Plan from ``state`` (default: the task's initial state).
 
         Stops at TERMINAL, after ``time_limit_s`` (default: the problem's limit) of
@@ -216,7 +222,10 @@ class Planner:
         :func:`~rearrange_drake.core.planning.search.iterated_local_search`; 0: the paper's).
         ``head_random_candidates`` K: a random push before the plan's first executed one is the
         one of K sampled that disturbs the fewest placed blocks (None: the planner's
-        ``random_candidates``, as every other random push).
+        ``random_candidates``, as every other random push). ``head_transit``: a
+        :class:`~rearrange_drake.core.planning.transit.HeadTransit`: a greedy push at the plan's
+        head is, of several sampled that lower the cost, the cheapest for the robot to reach
+        from where its last push ended (None: as every greedy push).
         """
         if int(greedy_head_steps) < 0:
             raise ValueError(f"greedy_head_steps must be >= 0, got {greedy_head_steps!r}")
@@ -234,6 +243,7 @@ class Planner:
         rollouts0 = self.engine.rollouts
         t0 = self.clock()
         self.policy.reject = rejecter(self.task, forbidden) if forbidden else None
+        self.policy.head_transit = head_transit
         try:
             out = self._search(self.policy, x0, rng, time_limit_s=limit, max_iterations=max_iterations,
                                progress=progress, keep_states=keep_states, warm_start=warm_start,
@@ -241,6 +251,7 @@ class Planner:
                                head_random_candidates=head_random_candidates)
         finally:
             self.policy.reject = None
+            self.policy.head_transit = None
         elapsed = self.clock() - t0
         goals = self.engine.goals
         steps, final, cost, before, shorten_s = out.steps, out.final_state, out.cost, None, 0.0
@@ -249,7 +260,7 @@ class Planner:
             t1 = self.clock()
             shorter = self._shorten(x0, steps, seed=seed, time_limit_s=budget, max_iterations=max_iterations,
                                     keep_states=keep_states, greedy_head_steps=int(greedy_head_steps),
-                                    head_random_candidates=head_random_candidates)
+                                    head_random_candidates=head_random_candidates, head_transit=head_transit)
             shorten_s = self.clock() - t1
             before = len(out.steps)
             if shorter and shorter[-1].state is not None:  # (None: a plan prune could not re-simulate)

@@ -19,6 +19,9 @@ tolerance: it is executed only if it lowers the cost by more than it pays, and o
 candidates the one with the lowest cost plus penalty is taken. In the surrogate a placed block
 nudged within its tolerance is free; in a real plant the pushes that nudge placed blocks lose
 more of them than they place (``benchmarks/closed_loop.md``). 0: no penalty, the paper's policy.
+With :attr:`EpsilonGreedyPolicy.head_transit` set (a closed loop's plans), a greedy push at a
+plan's head is, of several sampled that lower the cost, the cheapest for the robot to reach
+from its last push (:mod:`.transit`).
 With ``random_candidates`` K > 1 a random step samples K random pushes, rolls them out as one
 batch and executes the valid one that disturbs the fewest blocks at goal in that sense (the first
 sampled of those tied), so that a random push does not scatter placed blocks a real plant then
@@ -37,6 +40,7 @@ import numpy as np
 
 from ..surrogate.base import PushEngine
 from .actions import Push, PushSampler
+from .transit import HeadTransit
 
 
 @dataclass(frozen=True)
@@ -122,18 +126,24 @@ class EpsilonGreedyPolicy:
         self.samples = 0  # policy steps taken
         self.failed_samples = 0  # no pre-push pose found
         self.reject = None  # optional (state, Push) -> bool: pushes never to execute (e.g. aborted by a robot)
+        self.head_transit: HeadTransit | None = None  # how a plan's first greedy push is chosen (None: as any)
 
     def step(self, state: np.ndarray, cost: float, greedy_probability: float,
-             rng: np.random.Generator, *, random_candidates: int | None = None) -> PlanStep | None:
+             rng: np.random.Generator, *, random_candidates: int | None = None,
+             head: bool = False) -> PlanStep | None:
         """One policy step from ``state``: the executed push, or None if nothing was executed.
         ``random_candidates``: random pushes sampled if the step is random, instead of
-        :attr:`random_candidates` (None: that; a search's plan head uses it)."""
+        :attr:`random_candidates` (None: that; a search's plan head uses it). ``head``: the
+        step would be the plan's first push; with :attr:`head_transit` set, a greedy one is the
+        improving push of several sampled that is cheapest to reach (:meth:`nearest_greedy`)."""
         self.samples += 1
         k_random = self.random_candidates if random_candidates is None else int(random_candidates)
         greedy = bool(rng.random() < greedy_probability)
         at_goal, target = self.goals.status(state)
         # a clearing step: a free block in the way pushed out of the path, in full, kept if the cost does not rise
         clearing = greedy and self.clear_probability > 0.0 and rng.random() < self.clear_probability
+        if greedy and not clearing and head and self.head_transit is not None:
+            return self.nearest_greedy(state, cost, rng, self.head_transit, at_goal=at_goal, target=target)
         if clearing:
             push = self.sampler.sample_clearing(state, at_goal, target, rng, distance=self.random_distance)
         elif greedy and self.greedy_candidates > 1:
@@ -191,6 +201,31 @@ class EpsilonGreedyPolicy:
         if step is not None and self.greedy_min_gain > 0.0 and not self._worth(state, cost, step.cost, step.state):
             return None
         return step
+
+    def nearest_greedy(self, state: np.ndarray, cost: float, rng: np.random.Generator, head: HeadTransit, *,
+                       at_goal: np.ndarray | None = None, target: np.ndarray | None = None) -> PlanStep | None:
+        """Of ``head.candidates`` greedy pushes sampled from ``state`` (of cost ``cost``), the one
+        cheapest to reach from ``head.previous`` (:meth:`HeadTransit.cost`; the first sampled of
+        those tied) among those that lower the cost as a greedy push must (below ``cost``, with
+        the penalty and the least gain the policy sets); None if none does."""
+        if at_goal is None or target is None:
+            at_goal, target = self.goals.status(state)
+        pushes = self.candidates(state, at_goal, target, rng, greedy=True, count=head.candidates)
+        if not pushes:
+            return None
+        b = self.rollouts(state, pushes, greedy=True)
+        score = b.cost
+        if self.disturb_penalty > 0.0:
+            score = b.cost + self._penalty(state, at_goal, b.states, [p.block for p in pushes])
+        ok = b.valid & (b.distance > 0.0) & (score < cost - 1e-12)
+        if self.greedy_min_gain > 0.0:
+            ok &= np.array([bool(k) and self._worth(state, cost, float(b.cost[j]), b.states[j])
+                            for j, k in enumerate(ok)])
+        if not ok.any():
+            return None
+        idx = np.flatnonzero(ok)
+        j = int(idx[np.argmin([head.cost(pushes[i]) for i in idx])])
+        return PlanStep(pushes[j], float(b.distance[j]), np.array(b.states[j]), float(b.cost[j]))
 
     def _gentlest_random(self, state, at_goal, target, rng, *, count: int) -> PlanStep | None:
         """The random push, of ``count`` sampled, that moves the fewest blocks at goal other

@@ -37,10 +37,11 @@ import numpy as np
 from ..goals import Goals
 from ..problem import Task, check_planner_value
 from .actions import Push
-from .forbidden import Forbidden, pose_errors
+from .forbidden import Forbidden, pose_errors, rejecter
 from .planner import ALGORITHMS, Planner
 from .policy import PlanStep
 from .shorten import resimulate
+from .transit import HeadTransit, end_pose
 
 DECISIONS = ("follow", "repair", "replan", "solved", "failed")
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
@@ -99,6 +100,14 @@ class ReplanSettings:
       sends when no greedy push lowers the cost) is the one of K sampled that disturbs the
       fewest placed blocks; the search's other random pushes stay the planner's (None: the
       planner's ``random_candidates``, as every random push).
+    - ``head_turn_cost`` (length units per radian) and ``head_greedy_candidates`` K: set, a
+      replan's first greedy push is, of K greedy pushes sampled from the observed state that
+      lower the cost, the cheapest for the robot to reach from where its last push ended: the
+      distance plus ``head_turn_cost`` times the fence's turn
+      (:class:`~rearrange_drake.core.planning.transit.HeadTransit`); a replan warm-started from
+      the rest of the plan starts instead with one of the warm start's first K pushes, the
+      cheapest to reach that, moved to the front, leaves the warm start as good. None: as every
+      greedy push.
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
@@ -139,6 +148,8 @@ class ReplanSettings:
     greedy_distance: float | None = None
     random_candidates: int | None = None
     head_random_candidates: int | None = None
+    head_turn_cost: float | None = None
+    head_greedy_candidates: int = 8
     clock: str = "wall"
     greedy_head_steps: int = 0
     replan_at_random: bool = False
@@ -159,6 +170,12 @@ class ReplanSettings:
         if self.stall_algorithm is not None and self.stall_algorithm not in ALGORITHMS:
             raise ValueError(f"stall_algorithm must be one of {', '.join(ALGORITHMS)} (or None), "
                              f"got {self.stall_algorithm!r}")
+        t = self.head_turn_cost
+        if t is not None and not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
+            raise ValueError(f"head_turn_cost must be a number >= 0 (or None), got {t!r}")
+        k = self.head_greedy_candidates
+        if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 256):
+            raise ValueError(f"head_greedy_candidates must be an integer >= 1 and <= 256, got {k!r}")
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):
@@ -300,6 +317,10 @@ class Replanner:
             warm = tuple(_best_prefix(allowed, self.goals)) if kind is None else ()
         else:
             warm = ()
+        head = self._head_transit(mem, outcome) if kind is None else None
+        if head is not None and warm:
+            warm = tuple(self._cheaper_head(x, list(warm), head, forbidden,
+                                            np.random.default_rng([self.seed, replans + 1, 1])))
         if kind is None:
             replans += 1
             budget = s.first_plan_time_s if not mem.planned_once else self._replan_budget(stalled)
@@ -310,7 +331,7 @@ class Replanner:
                 x, rng=np.random.default_rng([self.seed, replans]), time_limit_s=budget,
                 max_iterations=s.max_iterations, warm_start=list(warm) if self._progress(warm, cost_x) else None,
                 forbidden=forbidden, greedy_head_steps=s.greedy_head_steps,
-                head_random_candidates=s.head_random_candidates)
+                head_random_candidates=s.head_random_candidates, head_transit=head)
             steps = tuple(result.steps)
             if not self._progress(steps, cost_x):
                 stalled += 1
@@ -354,6 +375,53 @@ class Replanner:
         budget = s.replan_time_s * s.stall_budget_growth ** stalled
         cap = s.first_plan_time_s if s.first_plan_time_s is not None else self._params[False].time_limit_s
         return budget if cap is None else min(budget, max(float(cap), s.replan_time_s))
+
+    def _head_transit(self, mem: LoopMemory, outcome: str | None) -> HeadTransit | None:
+        """How the replan's first greedy push is chosen (``head_turn_cost``): from where the push
+        just sent ended (its start if it was aborted); None before the first push, or unset."""
+        s = self.settings
+        if s.head_turn_cost is None or mem.sent is None or outcome is None:
+            return None
+        done = mem.sent.distance if outcome == "done" else 0.0
+        return HeadTransit(end_pose(mem.sent.push, done), float(s.head_turn_cost), s.head_greedy_candidates)
+
+    def _cheaper_head(self, x: np.ndarray, warm: list[PlanStep], head: HeadTransit, forbidden,
+                      rng: np.random.Generator) -> list[PlanStep]:
+        """The warm start ``warm`` (pushes from ``x``) starting with a push cheaper to reach than
+        its first (:meth:`HeadTransit.cost`), where that leaves it as good: ends TERMINAL where
+        ``warm`` did, else at no higher cost, with no forbidden push. Tried in turn: each of its
+        greedy pushes 1 .. ``head.candidates`` - 1, cheapest first, moved to the front (the rest
+        re-simulated after it); then the greedy push from ``x`` of ``head.candidates`` sampled
+        (with ``rng``) that is cheapest to reach, put before it. ``warm`` itself if none is."""
+        here = head.cost(warm[0].push)
+        terminal = warm[-1].state is not None and bool(self.goals.is_terminal(warm[-1].state))
+
+        def as_good(order, first):
+            out = self.resimulate(x, order)
+            if not out or out[0].push is not first or len(self._allowed_prefix(x, out, forbidden)) < len(out):
+                return None
+            ok = self.goals.is_terminal(out[-1].state) if terminal else out[-1].cost <= warm[-1].cost + 1e-9
+            return out if ok else None
+
+        later = sorted((head.cost(warm[j].push), j) for j in range(1, min(len(warm), head.candidates)))
+        for c, j in later:
+            if c >= here - 1e-9:
+                break
+            if warm[j].push.greedy:
+                out = as_good([warm[j]] + warm[:j] + warm[j + 1:], warm[j].push)
+                if out is not None:
+                    return out
+        policy = self.planner.policy
+        policy.reject = rejecter(self.task, forbidden) if forbidden else None
+        try:
+            step = policy.nearest_greedy(x, self.goals.cost(x), rng, head)
+        finally:
+            policy.reject = None
+        if step is not None and head.cost(step.push) < here - 1e-9:
+            out = as_good([step] + warm, step.push)
+            if out is not None:
+                return out
+        return warm
 
     def _progress(self, steps, cost_x: float) -> bool:
         """Whether pushes ``steps`` from a state of cost ``cost_x`` get anywhere: they end

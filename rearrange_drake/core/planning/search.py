@@ -155,7 +155,8 @@ def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.rando
         clock.iterations += 1
         p = 1.0 if not plan.steps and clock.iterations <= greedy_head_steps else greedy_probability
         step = policy.step(plan.x, plan.cost, p, rng,
-                           random_candidates=None if plan.steps else head_random_candidates)
+                           random_candidates=None if plan.steps else head_random_candidates,
+                           head=not plan.steps)
         if step is not None:
             plan.extend([step], clock)
         clock.report(plan.cost, plan.at_goal, len(plan.steps))
@@ -164,12 +165,15 @@ def epsilon_greedy(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.rando
 
 def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rng: np.random.Generator, *,
                  steps: int, rho0: float, clock: _Clock, greedy_head_steps: int = 0,
-                 head_random_candidates: int | None = None) -> tuple[list[PlanStep], np.ndarray, float, bool]:
+                 head_random_candidates: int | None = None,
+                 plan_head: bool = False) -> tuple[list[PlanStep], np.ndarray, float, bool]:
     """Algorithm 2: an annealing epsilon-greedy rollout of at most ``steps`` policy steps.
     ``greedy_head_steps`` k: the first k steps are greedy and the annealing starts after
     them (0: the paper's). ``head_random_candidates`` K: a random step before the rollout's
     first executed push samples K random pushes (the policy's ``random_candidates`` for that
-    step; None: the policy's own). Returns (pushes, final state, final cost, terminal)."""
+    step; None: the policy's own). ``plan_head``: the rollout starts the plan, so its first
+    step is the plan's head (the policy's ``head_transit`` applies to it). Returns (pushes,
+    final state, final cost, terminal)."""
     goals = policy.goals
     x, c = state, cost
     out: list[PlanStep] = []
@@ -178,7 +182,8 @@ def local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, cost: float, rn
             break
         clock.iterations += 1
         eps = 0.0 if i <= greedy_head_steps else random_action_probability(i - greedy_head_steps, rho0)
-        step = policy.step(x, c, 1.0 - eps, rng, random_candidates=None if out else head_random_candidates)
+        step = policy.step(x, c, 1.0 - eps, rng, random_candidates=None if out else head_random_candidates,
+                           head=plan_head and not out)
         if step is not None:
             out.append(step)
             x, c = step.state, step.cost
@@ -239,7 +244,8 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
     while not plan.solved and not clock.out_of_budget():
         seg, _, cs, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps, rho0=rho0,
                                             clock=clock, greedy_head_steps=0 if plan.steps else greedy_head_steps,
-                                            head_random_candidates=None if plan.steps else head_random_candidates)
+                                            head_random_candidates=None if plan.steps else head_random_candidates,
+                                            plan_head=not plan.steps)
         if seg and (terminal or cs < plan.cost):
             plan.extend(seg, clock)
             if plan.at_goal > gain_ref.at_goal or plan.cost < (1.0 - KICK_GAIN) * gain_ref.cost:
@@ -258,7 +264,8 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
             else:
                 kick, _, _, _ = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps,
                                              rho0=KICK_RHO_FACTOR * rho0, clock=clock,
-                                             head_random_candidates=None if plan.steps else head_random_candidates)
+                                             head_random_candidates=None if plan.steps else head_random_candidates,
+                                             plan_head=not plan.steps)
             if kick:
                 plan.extend(kick, clock)
                 if plan.solved or plan.cost < best.cost:

@@ -50,7 +50,10 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           **planner_overrides(config, meters_per_unit=mpu),
                           clock=resolved_planning_clock(config, hardware=hardware),
                           greedy_head_steps=config.greedy_head_steps, replan_at_random=config.replan_at_random,
-                          head_random_candidates=config.head_random_candidates)
+                          head_random_candidates=config.head_random_candidates,
+                          head_turn_cost=(None if config.head_turn_cost_m_per_rad is None
+                                          else config.head_turn_cost_m_per_rad / mpu),
+                          head_greedy_candidates=config.head_greedy_candidates)
 
 
 class RearrangementPlanner(PushLoop):

@@ -1,0 +1,176 @@
+"""The pusher's transit between pushes, and a closed loop's plan heads chosen to cut it."""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from conftest import two_class_sort_task
+from rearrange_drake.core.planning.actions import Push
+from rearrange_drake.core.planning.planner import Planner
+from rearrange_drake.core.planning.replanning import Replanner, ReplanSettings
+from rearrange_drake.core.planning.transit import HeadTransit, end_pose, fence_turn_rad, transit_cost
+from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
+from rearrange_drake.robot.systems.rearrangement_planner import replan_settings
+
+_task = two_class_sort_task
+
+
+def test_a_fence_turns_at_most_a_quarter_turn_between_pushes():
+    assert fence_turn_rad((1, 0), (1, 0)) == pytest.approx(0.0)
+    assert fence_turn_rad((1, 0), (-1, 0)) == pytest.approx(0.0, abs=1e-12)  # the other face pushes
+    assert fence_turn_rad((1, 0), (0, 1)) == pytest.approx(math.pi / 2)
+    assert fence_turn_rad((0, -1), (1, 0)) == pytest.approx(math.pi / 2)
+    assert fence_turn_rad((1, 0), (1, 1)) == pytest.approx(math.pi / 4)
+    assert fence_turn_rad((1, 0), (-1, 1)) == pytest.approx(math.pi / 4)
+    push = Push((3.0, 4.0, 0.0), (0.0, 1.0), 10.0, True, 0)
+    assert end_pose(push, 2.0) == (3.0, 6.0, 0.0, 1.0)
+    assert transit_cost((0.0, 0.0, 1.0, 0.0), push, 10.0) == pytest.approx(5.0 + 10.0 * math.pi / 2)
+    for bad in [dict(previous=(0.0, 0.0, 1.0)), dict(previous=(0.0, math.nan, 1.0, 0.0)),
+                dict(turn_cost=-1.0), dict(candidates=0), dict(candidates=2.5)]:
+        kw = dict(previous=(0.0, 0.0, 1.0, 0.0), turn_cost=1.0, candidates=8)
+        kw.update(bad)
+        with pytest.raises(ValueError):
+            HeadTransit(**kw)
+
+
+def test_a_head_greedy_step_takes_the_improving_push_cheapest_to_reach():
+    """With ``head_transit``, a greedy step at the plan's head samples K greedy pushes and
+    executes, of those that lower the cost, the one with the least transit cost; a step that
+    is not the head is the paper's."""
+    task = _task()
+    planner = Planner(task)
+    planner.warmup()
+    policy = planner.policy
+    x = task.initial_state
+    cost = policy.goals.cost(x)
+    head = HeadTransit((-20.0, -20.0, 1.0, 0.0), turn_cost=20.0, candidates=8)
+    policy.head_transit = head
+    rng = np.random.default_rng(7)
+    replay, paper = copy.deepcopy(rng), copy.deepcopy(rng)
+    step = policy.step(x, cost, 1.0, rng, head=True)
+    plain = policy.step(x, cost, 1.0, paper)  # not the head: one sample, the paper's step
+    replay.random()
+    at_goal, target = policy.goals.status(x)
+    improving = []
+    for _ in range(8):
+        p = policy.sampler.sample(x, at_goal, target, replay, greedy=True, greedy_distance=20, random_distance=4)
+        if p is None:
+            continue
+        r = planner.engine.push(x, p.start, p.direction, p.max_distance, greedy=True)
+        if r.valid and r.distance > 0 and r.cost < cost - 1e-12:
+            improving.append((head.cost(p), p))
+    assert len({round(c, 9) for c, _ in improving}) >= 2  # the state offers a choice
+    assert step is not None
+    assert head.cost(step.push) == pytest.approx(min(c for c, _ in improving))
+    assert step.push == min(improving, key=lambda cp: cp[0])[1]
+    assert step.push != improving[0][1]  # not the first improving push, as without head_transit
+    assert plain is not None and plain.push != step.push
+
+
+def test_a_plan_uses_head_transit_for_its_first_push_only():
+    """``Planner.plan(head_transit=...)``: the policy steps up to the plan's first push are head
+    steps, none after; the setting does not outlive the call."""
+    task = _task(0, greedy_probability=0.9)
+    planner = Planner(task, algorithm="ils")
+    calls = []
+    step = planner.policy.step
+
+    def recording(*args, head=False, **kwargs):
+        out = step(*args, head=head, **kwargs)
+        calls.append((head, planner.policy.head_transit, out))
+        return out
+
+    planner.policy.step = recording
+    head = HeadTransit((20.0, 20.0, 1.0, 0.0), turn_cost=20.0)
+    result = planner.plan(seed=1, max_iterations=400, greedy_head_steps=2, head_transit=head)
+    assert result.steps
+    first = next(i for i, (_, _, out) in enumerate(calls) if out is result.steps[0])
+    assert all(h for h, _, _ in calls[:first + 1])
+    assert first + 1 < len(calls) and not any(h for h, _, _ in calls[first + 1:])
+    assert all(t is head for _, t, _ in calls)
+    assert planner.policy.head_transit is None
+
+
+def test_a_replan_chooses_its_head_from_where_the_last_push_ended():
+    """The closed loop passes the planner the end of the push just executed (its start, where
+    it was aborted); the first plan, and a loop without ``head_turn_cost``, pass nothing."""
+    task = _task(0)
+    settings = ReplanSettings(deviation=0.0, deviation_rad=0.0, repair=False, first_plan_time_s=5.0,
+                              replan_time_s=5.0, max_iterations=300, head_turn_cost=30.0,
+                              head_greedy_candidates=4)
+    for turn_cost in (30.0, None):
+        r = Replanner(task, replace(settings, head_turn_cost=turn_cost), seed=2)
+        seen = []
+        plan = r.planner.plan
+
+        def recording(*args, **kwargs):
+            seen.append(kwargs.get("head_transit"))
+            return plan(*args, **kwargs)
+
+        r.planner.plan = recording
+        d, mem = r.start(task.initial_state)
+        sent = d.step
+        observed = sent.state + [0.01, 0.0, 0.0]  # off the prediction: replanned (deviation 0, no repair)
+        d, mem = r.after_push(observed, mem, aborted=False)
+        assert d.kind == "replan"
+        again = d.step
+        r.after_push(observed, mem, aborted=True)
+        assert seen[0] is None
+        if turn_cost is None:
+            assert seen[1:] == [None, None]
+            continue
+        assert seen[1].previous == pytest.approx(end_pose(sent.push, sent.distance))
+        assert seen[1].turn_cost == 30.0 and seen[1].candidates == 4
+        assert seen[2].previous == pytest.approx(end_pose(again.push, 0.0))
+
+
+def test_head_transit_settings_are_checked_and_converted():
+    task = _task(0)
+    mpu = 0.00635
+    s = replan_settings(ClosedLoopConfig(head_turn_cost_m_per_rad=0.35, head_greedy_candidates=6),
+                        meters_per_unit=mpu, problem=task.problem, table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert s.head_turn_cost == pytest.approx(0.35 / mpu) and s.head_greedy_candidates == 6
+    assert ClosedLoopConfig().head_turn_cost_m_per_rad == 0.35  # on by default in the robot's loop
+    assert ReplanSettings().head_turn_cost is None  # the planar API's default: the paper's heads
+    off = replan_settings(ClosedLoopConfig(head_turn_cost_m_per_rad=None), meters_per_unit=mpu,
+                          problem=task.problem, table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert off.head_turn_cost is None
+    assert [f for f, _ in closed_loop_errors(ClosedLoopConfig(head_turn_cost_m_per_rad=-0.1))] == [
+        "head_turn_cost_m_per_rad"]
+    for bad in (0, 2.5, 1000, True):
+        assert [f for f, _ in closed_loop_errors(ClosedLoopConfig(head_greedy_candidates=bad))] == [
+            "head_greedy_candidates"]
+    with pytest.raises(ValueError, match="head_turn_cost"):
+        ReplanSettings(head_turn_cost=-1.0)
+    with pytest.raises(ValueError, match="head_greedy_candidates"):
+        ReplanSettings(head_turn_cost=1.0, head_greedy_candidates=0)
+
+
+def test_a_warm_started_replan_starts_with_a_push_cheaper_to_reach_that_leaves_it_as_good():
+    """A replan warm-started from the rest of the plan: with ``head_turn_cost`` the warm start
+    begins with a push cheaper to reach from the last push's end (one of its own moved to the
+    front, or a greedy push put before it) only where it ends at no higher cost."""
+    task = _task(0)
+    r = Replanner(task, ReplanSettings(head_turn_cost=30.0, head_greedy_candidates=8), seed=2)
+    r.warmup()
+    plan = r.planner.plan(task.initial_state, seed=0, max_iterations=300).steps
+    x = task.initial_state
+    changed = 0
+    for k, previous in enumerate([(-20.0, -20.0, 1.0, 0.0), (20.0, 20.0, 0.0, 1.0), (0.0, 20.0, 1.0, 0.0),
+                                  (-20.0, 0.0, 0.0, 1.0)]):
+        head = HeadTransit(previous, 30.0, 8)
+        warm = list(plan[:6])
+        out = r._cheaper_head(x, warm, head, (), np.random.default_rng(k))
+        if out is warm:
+            continue
+        changed += 1
+        assert head.cost(out[0].push) < head.cost(warm[0].push)
+        assert out[-1].cost <= warm[-1].cost + 1e-9
+        again = r.resimulate(x, out)  # a plan from x, as the planner will extend it
+        assert len(again) == len(out) and again[-1].cost == pytest.approx(out[-1].cost)
+    assert changed >= 2  # the state offers cheaper heads, so the test means something
