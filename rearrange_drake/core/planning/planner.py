@@ -158,9 +158,8 @@ class Planner:
         and each search may use all the time left, so that a run with a generous time limit
         stays deterministic. The search from the start takes ``greedy_head_steps``,
         ``head_random_candidates`` and ``head_transit`` as the plan's own search did, and with
-        either of the first two set the
-        pruning never leaves a random push at the head, so that a shorter plan does not start
-        with a push the closed loop would not have sent.
+        either of the first two set the pruning never leaves a random push at the head, so that
+        a shorter plan does not start with a push the closed loop would not have sent.
         """
         t0 = self.clock()
         deadline = t0 + time_limit_s
