@@ -254,20 +254,17 @@ def cmd_motion(args) -> int:
         same, turn, transit = [], [], []
         for a, b in zip(pushes, pushes[1:]):
             m = b["t_end_s"] - b["t_sent_s"]
-            (turn if fence_turn_rad(a["direction"], b["direction"]) > math.pi / 4 else same).append(m)
+            rad = fence_turn_rad(a["direction"], b["direction"])
+            (turn if rad > math.pi / 4 else same).append(m)
             ex = a["start"][0] + a["direction"][0] * a["distance"]
             ey = a["start"][1] + a["direction"][1] * a["distance"]
             transit.append(math.hypot(b["start"][0] - ex, b["start"][1] - ey) * mm)
+            if not b.get("fault") and not b.get("retries"):
+                rows.append([1.0, transit[-1], rad, b["distance"] * mm])
+                times.append(m)
         med = (lambda v: f"{statistics.median(v):.2f}" if v else "–")
         print(f"| {Path(path).stem} | {len(pushes)} | {med(motion)} / {q(motion, 0.9)} | {sum(motion):.1f} | "
               f"{len(turn)} of {len(turn) + len(same)} | {med(same)} | {med(turn)} | {med(transit)} |")
-        for a, b in zip(pushes, pushes[1:]):
-            if not b.get("fault") and not b.get("retries"):
-                ex = a["start"][0] + a["direction"][0] * a["distance"]
-                ey = a["start"][1] + a["direction"][1] * a["distance"]
-                rows.append([1.0, math.hypot(b["start"][0] - ex, b["start"][1] - ey) * mm,
-                             fence_turn_rad(a["direction"], b["direction"]), b["distance"] * mm])
-                times.append(b["t_end_s"] - b["t_sent_s"])
     if args.fit and len(rows) >= 4:
         import numpy as np
         c, *_ = np.linalg.lstsq(np.array(rows), np.array(times), rcond=None)

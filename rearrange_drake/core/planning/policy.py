@@ -213,11 +213,7 @@ class EpsilonGreedyPolicy:
         pushes = self.candidates(state, at_goal, target, rng, greedy=True, count=head.candidates)
         if not pushes:
             return None
-        b = self.rollouts(state, pushes, greedy=True)
-        score = b.cost
-        if self.disturb_penalty > 0.0:
-            score = b.cost + self._penalty(state, at_goal, b.states, [p.block for p in pushes])
-        ok = b.valid & (b.distance > 0.0) & (score < cost - 1e-12)
+        b, _, ok = self._scored(state, pushes, greedy=True, below=cost - 1e-12, at_goal=at_goal)
         if self.greedy_min_gain > 0.0:
             ok &= np.array([bool(k) and self._worth(state, cost, float(b.cost[j]), b.states[j])
                             for j, k in enumerate(ok)])
@@ -275,11 +271,11 @@ class EpsilonGreedyPolicy:
                                       np.array([p.direction for p in pushes]),
                                       np.array([p.max_distance for p in pushes]), np.full(len(pushes), greedy))
 
-    def _lowest(self, state: np.ndarray, pushes: list[Push], *, greedy: bool,
-                below: float | None = None, at_goal: np.ndarray | None = None) -> PlanStep | None:
-        """Of ``pushes``, rolled out from ``state`` as one batch (steered if ``greedy``), the valid
-        one that moves the pusher and leaves the lowest cost (under ``below`` if given), or None.
-        Given ``at_goal`` (and a ``disturb_penalty``), the cost plus :meth:`_penalty` is compared."""
+    def _scored(self, state: np.ndarray, pushes: list[Push], *, greedy: bool, below: float | None,
+                at_goal: np.ndarray | None):
+        """``pushes`` rolled out from ``state`` as one batch (steered if ``greedy``): (the batch,
+        each push's score: its cost, plus :meth:`_penalty` given ``at_goal`` and a
+        ``disturb_penalty``, and which are valid, move the pusher and score under ``below``)."""
         b = self.rollouts(state, pushes, greedy=greedy)
         score = b.cost
         if at_goal is not None and self.disturb_penalty > 0.0:
@@ -287,6 +283,14 @@ class EpsilonGreedyPolicy:
         ok = b.valid & (b.distance > 0.0)
         if below is not None:
             ok &= score < below
+        return b, score, ok
+
+    def _lowest(self, state: np.ndarray, pushes: list[Push], *, greedy: bool,
+                below: float | None = None, at_goal: np.ndarray | None = None) -> PlanStep | None:
+        """Of ``pushes``, rolled out from ``state`` as one batch (steered if ``greedy``), the valid
+        one that moves the pusher and leaves the lowest cost (under ``below`` if given), or None.
+        Given ``at_goal`` (and a ``disturb_penalty``), the cost plus :meth:`_penalty` is compared."""
+        b, score, ok = self._scored(state, pushes, greedy=greedy, below=below, at_goal=at_goal)
         if not ok.any():
             return None
         j = int(np.flatnonzero(ok)[np.argmin(score[ok])])
