@@ -14,7 +14,8 @@ import os
 import sys
 from typing import Any, Sequence, TextIO
 
-from .commands.options import check_writable, int_at_least, output_path, positive_number, positive_seconds
+from .commands.options import (check_writable, int_at_least, non_negative_number, output_path, positive_number,
+                               positive_seconds)
 from .core.errors import InputError
 from .core.initial_states import PlacementError
 
@@ -77,6 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seed of the random initial state and of the planner (default 0)")
     p.add_argument("--max-iterations", type=int_at_least(1), metavar="N",
                    help="stop after N policy steps (with a generous time limit: deterministic for a seed)")
+    p.add_argument("--reorder-turn-cost", type=non_negative_number("metres per radian"), metavar="M_PER_RAD",
+                   help="reorder the plan's commuting pushes to cut the robot's transit, a radian of fence turn "
+                        "counted as M_PER_RAD metres (0.35 for the Drake arm; default: the problem's "
+                        "planner.reorder_turn_cost_m_per_rad, null: the search's order)")
     p.add_argument("--out", type=output_path, metavar="PLAN.json", help="write the plan as JSON")
     p.add_argument("--states", action="store_true", help="include the predicted state after each push in --out")
     p.add_argument("--render", type=output_path, metavar="OUT.png",
@@ -158,6 +163,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if path is not None:
             check_writable(path, opt)
     problem = load_problem(args.problem)
+    if args.reorder_turn_cost is not None:
+        problem = problem.with_planner(reorder_turn_cost_m_per_rad=args.reorder_turn_cost)
     task = problem.make_task(args.seed)
     try:
         planner = Planner(task, algorithm=args.algorithm, engine=args.engine)
@@ -197,6 +204,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
     rate = result.rollouts / busy_s if busy_s > 0 else 0.0
     shortened = ("" if result.pushes_before_shortening is None else
                  f" ({result.pushes_before_shortening} before {result.shortening_time_s:.2f} s of shortening)")
+    if result.reorder is not None:
+        r = result.reorder
+        info(f"reordered {r.moves} pushes in {result.reorder_time_s:.2f} s: transit {r.transit_before:.0f} -> "
+             f"{r.transit_after:.0f} {problem.units.length} (fence turns counted at "
+             f"{problem.planner.reorder_turn_cost_m_per_rad} m per rad)")
     print(f"{'solved' if result.solved else 'NOT solved'}: {problem.name} seed {args.seed}, "
           f"{result.objects_at_goal}/{result.num_objects} objects at goal, {result.num_pushes} pushes{shortened}, "
           f"cost {result.cost:.3f}, planning {result.planning_time_s:.2f} s, {rate:.0f} rollouts/s", flush=True)

@@ -83,6 +83,8 @@ def test_not_solved_exits_1(capsys):
     (["plan", "sorting-24", "--time-limit", "nan"], "--time-limit"),
     (["plan", "sorting-24", "--seed", "-3"], "--seed"),
     (["plan", "sorting-24", "--max-iterations", "0"], "--max-iterations"),
+    (["plan", "sorting-24", "--reorder-turn-cost", "-0.1"], "--reorder-turn-cost"),
+    (["plan", "sorting-24", "--reorder-turn-cost", "inf"], "--reorder-turn-cost"),
     (["plan", "sorting-24", "--out", "/no/such/folder/plan.json"], "/no/such/folder"),
     (["plan", "sorting-24", "--render", "/no/such/folder/x.png"], "/no/such/folder"),
     (["frobnicate"], "frobnicate"),

@@ -30,7 +30,8 @@ OVERRIDABLE = ("velocity_set", "greedy_distance", "random_distance", "greedy_pro
                "local_search_steps", "prepush_clearance", "block_region", "greedy_candidates",
                "shorten_time_s", "shorten_candidates", "push_obstacles", "clear_shapes",
                "kick_after_steps", "kick_move", "push_offsets", "clear_probability", "greedy_min_gain",
-               "clear_holes", "region_capacity", "disturb_penalty", "random_candidates")
+               "clear_holes", "region_capacity", "disturb_penalty", "random_candidates",
+               "reorder_turn_cost_m_per_rad")
 
 
 def check_override(key: str, value: Any) -> None:

@@ -16,18 +16,28 @@ from typing import Callable
 from ..core.errors import InputError
 
 
-def positive_number(unit: str) -> Callable[[str], float]:
-    """An option type: a finite number > 0, in ``unit`` (named in the error)."""
+def _number(unit: str, *, zero: bool) -> Callable[[str], float]:
+    """An option type: a finite number > 0 (>= 0 with ``zero``), in ``unit`` (named in the error)."""
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"must be a number of {unit}, got {text!r}") from None
-        if not math.isfinite(v) or v <= 0:
-            raise argparse.ArgumentTypeError(f"must be > 0 ({unit}), got {text}")
+        if not math.isfinite(v) or v < 0 or (v == 0 and not zero):
+            raise argparse.ArgumentTypeError(f"must be {'>=' if zero else '>'} 0 ({unit}), got {text}")
         return v
 
     return parse
+
+
+def positive_number(unit: str) -> Callable[[str], float]:
+    """An option type: a finite number > 0, in ``unit`` (named in the error)."""
+    return _number(unit, zero=False)
+
+
+def non_negative_number(unit: str) -> Callable[[str], float]:
+    """An option type: a finite number >= 0, in ``unit`` (named in the error)."""
+    return _number(unit, zero=True)
 
 
 positive_seconds = positive_number("seconds")

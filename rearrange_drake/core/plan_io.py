@@ -58,6 +58,12 @@ def _push_json(step: Any, include_state: bool) -> dict[str, Any]:
     return out
 
 
+def _reordered(result: Any) -> int | None:
+    """Pushes a plan's reordering for transit brought forward (None: not reordered)."""
+    reorder = getattr(result, "reorder", None)
+    return None if reorder is None else int(reorder.moves)
+
+
 def plan_to_json(result: Any, task: Task, *, include_states: bool = False,
                  problem_file: str | None = None) -> dict[str, Any]:
     """A :class:`~rearrange_drake.core.planning.PlanResult` of ``task`` as JSON-ready data.
@@ -84,6 +90,7 @@ def plan_to_json(result: Any, task: Task, *, include_states: bool = False,
         "planning_time_s": _f(result.planning_time_s, 4),
         "shortening_time_s": _f(getattr(result, "shortening_time_s", 0.0), 4),
         "pushes_before_shortening": getattr(result, "pushes_before_shortening", None),
+        "reordered_pushes": _reordered(result),
         "compile_time_s": _f(result.compile_time_s, 4),
         "iterations": int(result.iterations),
         "rollouts": int(result.rollouts),

@@ -184,6 +184,12 @@ class PlannerParams:
     # region fills past its share while a block nearest to it has nowhere to go; TERMINAL is
     # still the problem's own goal, which every balanced TERMINAL meets; benchmarks/generality.md)
     region_capacity: str = "unlimited"
+    # for a robot that executes the plan: once planned, the plan's pushes are reordered to cut the
+    # pusher's transit between them, a radian of fence turn counted as this many metres of transit
+    # (0.35: the fit of the Drake arm's motion, benchmarks/push_cycle.md); only pushes that
+    # commute, checked by rolling them out again, change places, so the plan does the same
+    # (planning.reorder; null: the search's order, as the paper)
+    reorder_turn_cost_m_per_rad: float | None = None
 
 
 _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
@@ -212,7 +218,7 @@ def check_planner_value(key: str, value: Any) -> None:
         if value not in choices:
             raise ValueError(f"must be one of {', '.join(choices)}, got {excerpt(value)}")
         return
-    if key == "prepush_clearance" and value is None:
+    if key in ("prepush_clearance", "reorder_turn_cost_m_per_rad") and value is None:
         return
     if key in BOOL_PLANNER_FIELDS:
         if not isinstance(value, bool):
@@ -229,9 +235,10 @@ def check_planner_value(key: str, value: Any) -> None:
     elif key in ("greedy_probability", "clear_probability"):
         if not (number and 0.0 <= value <= 1.0):
             raise ValueError(f"must be a number in [0, 1], got {excerpt(value)}")
-    elif key in ("prepush_clearance", "shorten_time_s", "greedy_min_gain", "disturb_penalty"):
+    elif key in ("prepush_clearance", "shorten_time_s", "greedy_min_gain", "disturb_penalty",
+                 "reorder_turn_cost_m_per_rad"):
         if not (number and value >= 0.0):
-            null = " or null" if key == "prepush_clearance" else ""
+            null = " or null" if key in ("prepush_clearance", "reorder_turn_cost_m_per_rad") else ""
             raise ValueError(f"must be a number >= 0{null}, got {excerpt(value)}")
     elif not (number and value > 0.0):
         raise ValueError(f"must be a number > 0, got {excerpt(value)}")

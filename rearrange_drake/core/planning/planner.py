@@ -14,7 +14,7 @@ Example::
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -28,6 +28,7 @@ from .actions import PushSampler
 from .forbidden import rejecter
 from .policy import EpsilonGreedyPolicy, PlanStep
 from .search import ProgressFn, epsilon_greedy, iterated_local_search
+from .reorder import ReorderResult, reorder_for_transit
 from .shapes import goal_shapes
 from .shorten import prune, resimulate
 from .transit import HeadTransit
@@ -40,6 +41,9 @@ MAX_SUBSTEPS_PER_PUSH = 20000
 """The most engine substeps the longest push may take (push distance over the engine's
 ``step``). One rollout cannot be interrupted, so this bounds how far a search can run
 past its time limit (about 10 ms of surrogate time per 20,000 substeps and moving block)."""
+REORDER_TIME_LIMIT_S = 10.0
+"""The most wall seconds (of the planner's clock) reordering a plan for transit may take
+(``reorder_turn_cost_m_per_rad``); a Word-IcRa plan of 320 pushes takes about 0.6 s."""
 
 
 @dataclass
@@ -66,6 +70,8 @@ class PlanResult:
     trace: list[tuple[float, float, int, int]] = field(default_factory=list)
     shortening_time_s: float = 0.0  # spent after TERMINAL on a shorter plan (not in planning_time_s)
     pushes_before_shortening: int | None = None  # the plan's length at TERMINAL (None: not shortened)
+    reorder: ReorderResult | None = None  # with reorder_turn_cost_m_per_rad: what reordering did (None: not run)
+    reorder_time_s: float = 0.0  # spent reordering (not in planning_time_s)
 
     @property
     def num_pushes(self) -> int:
@@ -264,6 +270,19 @@ class Planner:
             before = len(out.steps)
             if shorter and shorter[-1].state is not None:  # (None: a plan prune could not re-simulate)
                 steps, final, cost = shorter, shorter[-1].state, shorter[-1].cost
+        reorder, reorder_s = None, 0.0
+        turn_m = self.params.reorder_turn_cost_m_per_rad
+        if turn_m is not None and len(steps) > 1 and not forbidden:
+            t2 = self.clock()
+            reorder = reorder_for_transit(
+                self.engine, goals, x0, steps, turn_cost=turn_m / self.task.problem.units.meters_per_unit,
+                start=None if head_transit is None else head_transit.previous,
+                time_limit_s=REORDER_TIME_LIMIT_S, clock=self.clock)
+            reorder_s = self.clock() - t2
+            if reorder.moves:
+                steps, final, cost = reorder.steps, reorder.steps[-1].state, reorder.steps[-1].cost
+                if not keep_states:
+                    steps = [replace(st, state=None) for st in steps]
         own = getattr(goals, "own", goals)  # the task's own cost (a balanced search steers by another)
         return PlanResult(
             algorithm=self.algorithm, engine=self.engine.name, seed=seed, solved=out.solved,
@@ -271,7 +290,7 @@ class Planner:
             objects_at_goal=int(goals.num_at_goal(final)), num_objects=goals.num_constrained,
             steps=steps, planning_time_s=elapsed, compile_time_s=compile_s, iterations=out.iterations,
             rollouts=self.engine.rollouts - rollouts0, trace=out.trace, shortening_time_s=shorten_s,
-            pushes_before_shortening=before)
+            pushes_before_shortening=before, reorder=reorder, reorder_time_s=reorder_s)
 
 
 def check_substeps(task: Task, params: PlannerParams, engine: PushEngine) -> None:
