@@ -333,3 +333,29 @@ def test_box2d_engine_option(tmp_path, capsys):
     assert main(["plan", "sorting-24", "--engine", "box2d", "--max-iterations", "3", "--out", str(out),
                  "--quiet"]) == 1
     assert read_plan(out)["engine"] == "box2d"
+
+
+def test_reorder_turn_cost_reorders_the_plan_file_and_keeps_its_pushes(tmp_path, capsys):
+    """``--reorder-turn-cost`` writes the same pushes (same starts, directions, distances) in
+    another order, to the same final state, and says how many it moved; without it the file
+    says ``reordered_pushes: null``."""
+    plans = {}
+    for label, extra in (("plain", []), ("reordered", ["--reorder-turn-cost", "0.35"])):
+        out = tmp_path / f"{label}.json"
+        assert main(["plan", "sorting-32", "--seed", "0", "--max-iterations", "3000", "--time-limit", "300",
+                     "--out", str(out), *extra]) in (0, 1)
+        plans[label] = json.loads(out.read_text())
+    err = capsys.readouterr().err
+    plain, reordered = plans["plain"], plans["reordered"]
+    assert plain["reordered_pushes"] is None
+    moved = reordered["reordered_pushes"]
+    assert isinstance(moved, int) and moved > 0
+    assert f"reordered {moved} pushes" in err
+
+    def key(p):
+        return tuple(p["start"]), tuple(p["direction"]), p["distance"]
+
+    assert sorted(map(key, plain["pushes"])) == sorted(map(key, reordered["pushes"]))
+    assert [key(p) for p in plain["pushes"]] != [key(p) for p in reordered["pushes"]]
+    assert reordered["final_state"] == plain["final_state"]
+    assert reordered["objects_at_goal"] == plain["objects_at_goal"]

@@ -114,9 +114,22 @@ def test_the_planner_reorders_its_plan_when_asked_and_the_plan_does_the_same():
     assert result.num_pushes == plain.num_pushes
     assert sorted(map(str, (s.push for s in result.steps))) == sorted(map(str, (s.push for s in plain.steps)))
     assert np.abs(result.final_state - plain.final_state).max() < 1e-6
-    assert result.reorder.transit_after <= result.reorder.transit_before
+    assert result.reorder.moves > 0 and result.reorder.transit_after < result.reorder.transit_before
     assert result.reorder.transit_before == pytest.approx(
         plan_transit(plain.steps, 0.35 / planner.task.problem.units.meters_per_unit))
     again = resimulate(planner.engine, planner.engine.goals, result.initial_state, result.steps)
     assert len(again) == result.num_pushes
     assert planner.engine.goals.is_terminal(again[-1].state)
+
+
+def test_a_plan_without_states_is_reordered_and_stays_without_states():
+    """``keep_states=False``: the reordered steps carry no states, and the plan's final state is
+    the one with states kept."""
+    kept = Planner(two_class_sort_task(2, reorder_turn_cost_m_per_rad=0.35)).plan(
+        seed=2, max_iterations=4000, time_limit_s=100)
+    lean = Planner(two_class_sort_task(2, reorder_turn_cost_m_per_rad=0.35)).plan(
+        seed=2, max_iterations=4000, time_limit_s=100, keep_states=False)
+    assert kept.reorder is not None and lean.reorder is not None and lean.reorder.moves > 0
+    assert all(st.state is None for st in lean.steps)
+    assert [st.push for st in lean.steps] == [st.push for st in kept.steps]
+    assert np.array_equal(lean.final_state, kept.final_state)
