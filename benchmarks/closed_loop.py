@@ -182,7 +182,7 @@ def run_one(spec: dict) -> dict:
     """Run one (problem, seed, mode, variant) and return its record."""
     from rearrange_drake.core.goals import Goals
     from rearrange_drake.core.planning.planner import Planner
-    from rearrange_drake.core.planning.transit import fence_turn_rad
+    from rearrange_drake.core.planning.transit import end_pose, fence_turn_rad, transit_cost
     from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.robot.scenario import LoadScenario
     from rearrange_drake.robot.station_spec import ResolveStationSpec
@@ -251,9 +251,7 @@ def run_one(spec: dict) -> dict:
         "random_pushes": sum(1 for r in recs if not r.greedy),
         # pushes whose fence is turned by more than 45 degrees from the push sent before
         "quarter_turns": sum(1 for a, b in zip(recs, recs[1:]) if fence_turn_rad(a.direction, b.direction) > math.pi / 4),
-        "transit_m": round(sum(math.hypot(b.start[0] - a.start[0] - a.direction[0] * a.distance,
-                                          b.start[1] - a.start[1] - a.direction[1] * a.distance)
-                               for a, b in zip(recs, recs[1:])) * mpu, 4),
+        "transit_m": round(sum(transit_cost(end_pose(a, a.distance), b, 0.0) for a, b in zip(recs, recs[1:])) * mpu, 4),
         "unconfirmed": int(status.unconfirmed),
         "kinds": dict(kinds),
         "faults": dict(faults),

@@ -232,7 +232,9 @@ def cmd_motion(args) -> int:
     import math
     import statistics
 
-    from rearrange_drake.core.planning.transit import fence_turn_rad
+    from types import SimpleNamespace
+
+    from rearrange_drake.core.planning.transit import end_pose, fence_turn_rad, transit_cost
 
     def q(v, f):
         if not v:
@@ -256,9 +258,8 @@ def cmd_motion(args) -> int:
             m = b["t_end_s"] - b["t_sent_s"]
             rad = fence_turn_rad(a["direction"], b["direction"])
             (turn if rad > math.pi / 4 else same).append(m)
-            ex = a["start"][0] + a["direction"][0] * a["distance"]
-            ey = a["start"][1] + a["direction"][1] * a["distance"]
-            transit.append(math.hypot(b["start"][0] - ex, b["start"][1] - ey) * mm)
+            pa, pb = SimpleNamespace(**a), SimpleNamespace(**b)  # start, direction: as a Push
+            transit.append(transit_cost(end_pose(pa, a["distance"]), pb, 0.0) * mm)
             if not b.get("fault") and not b.get("retries"):
                 rows.append([1.0, transit[-1], rad, b["distance"] * mm])
                 times.append(m)

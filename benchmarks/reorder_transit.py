@@ -18,7 +18,6 @@ Usage (from the repository root)::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -50,7 +49,7 @@ def one(problem_name: str, seed: int, turn_cost_m: float, tmp: str) -> dict:
     from rearrange_drake.core.files import write_json_atomic
     from rearrange_drake.core.plan_io import plan_to_json
     from rearrange_drake.core.planning import Planner
-    from rearrange_drake.core.planning.reorder import _pose_error, reorder_for_transit
+    from rearrange_drake.core.planning.reorder import reorder_for_transit
     from rearrange_drake.core.problem_file import load_problem
 
     problem = load_problem(problem_name)
@@ -65,7 +64,7 @@ def one(problem_name: str, seed: int, turn_cost_m: float, tmp: str) -> dict:
     row = {"problem": problem.name, "seed": seed, "solved": bool(result.solved), "pushes": result.num_pushes,
            "moves": out.moves, "checks": out.checks, "planning_s": round(result.planning_time_s + result.shortening_time_s, 2),
            "reorder_s": round(reorder_s, 3),
-           "end_difference": _pose_error(out.steps[-1].state, result.final_state),
+           "end_difference": float(np.abs(out.steps[-1].state - result.final_state).max()),
            "terminal_after": bool(goals.is_terminal(out.steps[-1].state))}
     for label, steps in (("before", result.steps), ("after", out.steps)):
         path = os.path.join(tmp, f"{problem.name}-{seed}-{label}.json")

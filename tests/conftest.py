@@ -49,6 +49,39 @@ def two_class_sort_task(seed=0, **planner):
                                                                   "shorten_time_s": 0, **planner}).make_task(seed)
 
 
+def improving_greedy_draws(planner, x, rng, count=8):
+    """The ``count`` greedy pushes a greedy policy step from ``x`` samples with a copy of its
+    ``rng`` (taken before the step), rolled out one by one on the planner's engine: the pushes
+    that lower the cost, with their results, in the order drawn (what the step chose among)."""
+    policy = planner.policy
+    rng.random()  # the step's greedy-or-random draw
+    cost = policy.goals.cost(x)
+    at_goal, target = policy.goals.status(x)
+    out = []
+    for _ in range(count):
+        p = policy.sampler.sample(x, at_goal, target, rng, greedy=True, greedy_distance=policy.greedy_distance,
+                                  random_distance=policy.random_distance)
+        if p is None:
+            continue
+        r = planner.engine.push(x, p.start, p.direction, p.max_distance, greedy=True)
+        if r.valid and r.distance > 0 and r.cost < cost - 1e-12:
+            out.append((p, r))
+    return out
+
+
+def record_plan_calls(replanner, key):
+    """Wrap ``replanner.planner.plan`` so that each call's keyword ``key`` is appended to the
+    returned list (what the loop passed the planner)."""
+    seen, plan = [], replanner.planner.plan
+
+    def recording(*args, **kwargs):
+        seen.append(kwargs.get(key))
+        return plan(*args, **kwargs)
+
+    replanner.planner.plan = recording
+    return seen
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

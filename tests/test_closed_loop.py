@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from conftest import make_problem
+from conftest import make_problem, record_plan_calls
 from rearrange_drake.core.data_paths import models_dir
 from rearrange_drake.core.goals import Goals
 from rearrange_drake.core.planning.forbidden import SAME_DIRECTION_RAD, Forbidden
@@ -736,14 +736,7 @@ def test_the_closed_loop_can_send_the_gentlest_of_several_random_pushes_and_only
     assert settings.head_random_candidates == 16 and settings.random_candidates is None
     replanner = Replanner(task, replace(settings, first_plan_time_s=1.0, max_iterations=200))
     assert replanner.planner.policy.random_candidates == 1  # the search's own random pushes: the problem's
-    seen = []
-    plan = replanner.planner.plan
-
-    def recording(*args, **kwargs):
-        seen.append(kwargs.get("head_random_candidates"))
-        return plan(*args, **kwargs)
-
-    replanner.planner.plan = recording
+    seen = record_plan_calls(replanner, "head_random_candidates")
     decision, _ = replanner.start(task.initial_state)
     assert decision.kind == "replan"
     assert seen == [16]

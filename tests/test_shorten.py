@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import two_class_sort_task
+from conftest import improving_greedy_draws, two_class_sort_task
 from rearrange_drake.core.goals import Goals
 from rearrange_drake.core.planning.actions import Push
 from rearrange_drake.core.planning.metrics import path_lengths
@@ -30,17 +30,7 @@ def test_best_of_k_greedy_step_executes_the_lowest_cost_candidate():
     rng = np.random.default_rng(7)
     replay = copy.deepcopy(rng)
     step = policy.step(x, cost, 1.0, rng)  # greedy for sure
-    # the same draws, rolled out one by one
-    replay.random()
-    at_goal, target = policy.goals.status(x)
-    costs = []
-    for _ in range(8):
-        p = policy.sampler.sample(x, at_goal, target, replay, greedy=True, greedy_distance=20, random_distance=4)
-        if p is None:
-            continue
-        r = planner.engine.push(x, p.start, p.direction, p.max_distance, greedy=True)
-        if r.valid and r.distance > 0 and r.cost < cost - 1e-12:
-            costs.append(r.cost)
+    costs = [r.cost for _, r in improving_greedy_draws(planner, x, replay)]  # the same draws, one by one
     assert len(costs) >= 2  # the state offers a choice, so the test means something
     assert step is not None
     assert step.cost == pytest.approx(min(costs))

@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from conftest import two_class_sort_task
+from conftest import improving_greedy_draws, record_plan_calls, two_class_sort_task
 from rearrange_drake.core.planning.actions import Push
 from rearrange_drake.core.planning.planner import Planner
 from rearrange_drake.core.planning.replanning import Replanner, ReplanSettings
@@ -54,16 +54,7 @@ def test_a_head_greedy_step_takes_the_improving_push_cheapest_to_reach():
     replay, paper = copy.deepcopy(rng), copy.deepcopy(rng)
     step = policy.step(x, cost, 1.0, rng, head=True)
     plain = policy.step(x, cost, 1.0, paper)  # not the head: one sample, the paper's step
-    replay.random()
-    at_goal, target = policy.goals.status(x)
-    improving = []
-    for _ in range(8):
-        p = policy.sampler.sample(x, at_goal, target, replay, greedy=True, greedy_distance=20, random_distance=4)
-        if p is None:
-            continue
-        r = planner.engine.push(x, p.start, p.direction, p.max_distance, greedy=True)
-        if r.valid and r.distance > 0 and r.cost < cost - 1e-12:
-            improving.append((head.cost(p), p))
+    improving = [(head.cost(p), p) for p, _ in improving_greedy_draws(planner, x, replay)]
     assert len({round(c, 9) for c, _ in improving}) >= 2  # the state offers a choice
     assert step is not None
     assert head.cost(step.push) == pytest.approx(min(c for c, _ in improving))
@@ -105,14 +96,7 @@ def test_a_replan_chooses_its_head_from_where_the_last_push_ended():
                               head_greedy_candidates=4)
     for turn_cost in (30.0, None):
         r = Replanner(task, replace(settings, head_turn_cost=turn_cost), seed=2)
-        seen = []
-        plan = r.planner.plan
-
-        def recording(*args, **kwargs):
-            seen.append(kwargs.get("head_transit"))
-            return plan(*args, **kwargs)
-
-        r.planner.plan = recording
+        seen = record_plan_calls(r, "head_transit")
         d, mem = r.start(task.initial_state)
         sent = d.step
         observed = sent.state + [0.01, 0.0, 0.0]  # off the prediction: replanned (deviation 0, no repair)

@@ -267,9 +267,10 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     for name in ("repair", "replan_at_random", "estimate_while_pushing"):
         if not isinstance(getattr(config, name), bool):
             out.append((name, f"must be true or false, got {getattr(config, name)!r}"))
-    hk = config.head_greedy_candidates
-    if not (isinstance(hk, int) and not isinstance(hk, bool) and 1 <= hk <= 256):
-        out.append(("head_greedy_candidates", f"must be an integer >= 1 and <= 256, got {hk!r}"))
+    try:
+        check_planner_value("greedy_candidates", config.head_greedy_candidates)
+    except ValueError as exc:
+        out.append(("head_greedy_candidates", str(exc)))
     for name in ("max_stalled_replans", "max_pushes"):
         v = getattr(config, name)
         if not (isinstance(v, int) and v >= 1):

@@ -27,8 +27,8 @@ from ..surrogate.registry import make_engine
 from .actions import PushSampler
 from .forbidden import rejecter
 from .policy import EpsilonGreedyPolicy, PlanStep
-from .search import ProgressFn, epsilon_greedy, iterated_local_search
 from .reorder import ReorderResult, reorder_for_transit
+from .search import ProgressFn, epsilon_greedy, iterated_local_search
 from .shapes import goal_shapes
 from .shorten import prune, resimulate
 from .transit import HeadTransit

@@ -173,9 +173,10 @@ class ReplanSettings:
         t = self.head_turn_cost
         if t is not None and not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
             raise ValueError(f"head_turn_cost must be a number >= 0 (or None), got {t!r}")
-        k = self.head_greedy_candidates
-        if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 256):
-            raise ValueError(f"head_greedy_candidates must be an integer >= 1 and <= 256, got {k!r}")
+        try:
+            check_planner_value("greedy_candidates", self.head_greedy_candidates)
+        except ValueError as exc:
+            raise ValueError(f"head_greedy_candidates {exc}") from None
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):

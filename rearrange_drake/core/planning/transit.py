@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
+from ..problem import check_planner_value
 from .actions import Push
 
 
@@ -56,8 +57,10 @@ class HeadTransit:
             raise ValueError(f"previous must be 4 finite numbers (x, y, direction x, direction y), got {self.previous!r}")
         if not (math.isfinite(float(self.turn_cost)) and float(self.turn_cost) >= 0.0):
             raise ValueError(f"turn_cost must be a number >= 0, got {self.turn_cost!r}")
-        if not (isinstance(self.candidates, int) and 1 <= self.candidates <= 256):
-            raise ValueError(f"candidates must be an integer in [1, 256], got {self.candidates!r}")
+        try:
+            check_planner_value("greedy_candidates", self.candidates)  # the same bound as a greedy step's
+        except ValueError as exc:
+            raise ValueError(f"candidates {exc}") from None
 
     def cost(self, push: Push) -> float:
         """The transit to ``push`` from :attr:`previous` (length units)."""
