@@ -120,6 +120,13 @@ VARIANTS = {
     # default before it (every greedy push the paper's)
     "head-transit": {"head_turn_cost_m_per_rad": 0.35, "head_greedy_candidates": 8},
     "head-transit-off": {"head_turn_cost_m_per_rad": None},
+    # a greedy push the loop would follow or repair that disturbs a placed block with its line
+    # shifted 2 mm sideways is replanned, and the replan's head avoids such pushes where it can
+    # (in the Drake Word-IcRa logs such greedy pushes lost more blocks than they placed), alone
+    # and with the 1 mm penalty
+    "disturb": {"disturb_penalty_m": 0.001},
+    "head-margin": {"head_disturb_margin_m": 0.002},
+    "head-margin-disturb": {"head_disturb_margin_m": 0.002, "disturb_penalty_m": 0.001},
 }
 NOISE_ABSOLUTE = {"apriltag-noise": (0.00003, 0.003)}  # variant -> (sigma_m, sigma_rad)
 # Records of runs made with earlier code (ClosedLoopConfig as it was on 2026-12-16 13:00-15:00

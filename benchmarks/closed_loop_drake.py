@@ -31,6 +31,7 @@ import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
+from types import SimpleNamespace
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -399,7 +400,10 @@ def cmd_disturbances(args) -> int:
     executed (it lowered the surrogate's cost by less than c per disturbed block) and what those
     did in the plant. ``--kind`` keeps only greedy or random pushes; ``--alternatives K`` also
     samples, from each push's state, K random pushes as the planner's sampler would (seeded) and
-    counts the states in which one of them disturbs no block at goal (``random_candidates``)."""
+    counts the states in which one of them disturbs no block at goal (``random_candidates``);
+    ``--margin M`` also rolls each greedy push out again with its start shifted M problem units to
+    either side across its direction (over the distance it travelled) and splits the pushes by
+    the most blocks at goal any of the three disturbs (``closed_loop.head_disturb_margin_m``)."""
     import numpy as np
 
     from rearrange_drake.core.goals import Goals
@@ -408,7 +412,7 @@ def cmd_disturbances(args) -> int:
     from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.core.surrogate.registry import make_engine
 
-    rows = []  # (surrogate gain, disturbed count, gained, lost)
+    rows = []  # (surrogate gain, disturbed count, gained, lost, disturbed with the margin or None)
     alternatives = []  # (valid alternatives, of those disturbing no block at goal)
     rng = np.random.default_rng(0)
     for path in args.logs:
@@ -419,6 +423,7 @@ def cmd_disturbances(args) -> int:
         anywhere = (-1e9, 1e9, -1e9, 1e9)  # the logged push as it was sent: no region caps it
         set_regions(engine, pusher_bounds=anywhere, block_bounds=anywhere)
         planner = Planner(task) if args.alternatives else None
+        margined = Planner(task, engine=engine).policy if args.margin else None
         move = disturbance_distances(goals.arrays)
         for p in log["pushes"]:
             if p.get("before") is None or p.get("observed") is None or p.get("fault"):
@@ -429,9 +434,14 @@ def cmd_disturbances(args) -> int:
             r = engine.push(before, p["start"][:2], p["direction"][:2], float(p["distance"]), greedy=False)
             (at, target), after = goals.status(before), goals.status(observed)[0]
             aimed = int(np.argmax(np.hypot(*(r.state[:, :2] - before[:, :2]).T)))  # the log does not name it
+            shifted = None
+            if margined is not None and p.get("greedy"):
+                push = SimpleNamespace(start=p["start"][:2], direction=p["direction"][:2], block=aimed)
+                shifted = int(margined.disturbed_with_margin(before, at, r.state[None], [push],
+                                                             np.array([float(p["distance"])]), margin=args.margin)[0])
             rows.append((float(goals.cost(before)) - r.cost, int(disturbed_blocks(before, at, r.state[None], [aimed],
                                                                                   move)[0]),
-                         int(np.sum(~at & after)), int(np.sum(at & ~after))))
+                         int(np.sum(~at & after)), int(np.sum(at & ~after)), shifted))
             if planner is not None:  # the policy's own random_candidates draw, without its choice
                 pushes = planner.policy.candidates(before, at, target, rng, greedy=False, count=args.alternatives)
                 b = planner.policy.rollouts(before, pushes, greedy=False) if pushes else None
@@ -459,6 +469,24 @@ def cmd_disturbances(args) -> int:
         rest = [r for r in rows if not (r[1] and r[0] <= c * r[1])]
         print(f"| {c:g} | {len(out)} of {len(rows)} | {sum(r[2] for r in out)} / {sum(r[3] for r in out)} | "
               f"{sum(r[2] - r[3] for r in rest):+d} |")
+    with_margin = [r for r in rows if r[4] is not None]
+    if with_margin:
+        print("", f"Greedy pushes by the blocks at goal they disturb as sent and with the start shifted "
+              f"{args.margin:g} units to either side (the most of the three), and what they did in the plant:", "",
+              "| disturbed as sent | disturbed with the margin | pushes | gained | lost | net per push |",
+              "|---|---|---|---|---|---|", sep="\n")
+        for nominal in (0, 1):
+            for k in range(4):
+                sel = [r for r in with_margin if min(r[1], 1) == nominal and min(r[4], 3) == k]
+                if sel:
+                    g, lost = sum(r[2] for r in sel), sum(r[3] for r in sel)
+                    print(f"| {'0' if nominal == 0 else '1 or more'} | {k if k < 3 else '3 or more'} | {len(sel)} | "
+                          f"{g} | {lost} | {(g - lost) / len(sel):+.3f} |")
+        calm = [r for r in with_margin if r[4] == 0]
+        rest = [r for r in with_margin if r[4] > 0]
+        print("", f"None disturbed with the margin: {len(calm)} pushes, gained {sum(r[2] for r in calm)}, lost "
+              f"{sum(r[3] for r in calm)}; the other {len(rest)}: gained {sum(r[2] for r in rest)}, lost "
+              f"{sum(r[3] for r in rest)}", sep="\n")
     if alternatives:
         valid = np.array([a[0] for a in alternatives])
         calm = np.array([a[1] for a in alternatives])
@@ -529,6 +557,9 @@ def main(argv=None) -> int:
     z.add_argument("--alternatives", type=int, default=0, metavar="K",
                    help="also sample K random pushes from each push's state: in how many states does one disturb "
                         "no block at goal (0: skip)")
+    z.add_argument("--margin", type=float, default=0.0, metavar="M",
+                   help="also count, for greedy pushes, the blocks at goal each disturbs with its start shifted M "
+                        "problem units to either side (0: skip)")
     z.set_defaults(func=cmd_disturbances)
     args = ap.parse_args(argv)
     return args.func(args)

@@ -158,3 +158,152 @@ def test_a_warm_started_replan_starts_with_a_push_cheaper_to_reach_that_leaves_i
         again = r.resimulate(x, out)  # a plan from x, as the planner will extend it
         assert len(again) == len(out) and again[-1].cost == pytest.approx(out[-1].cost)
     assert changed >= 2  # the state offers cheaper heads, so the test means something
+
+
+def _placed_states(task, planner, *, seed, steps=120):
+    """States along a greedy walk on ``task`` (with ``planner``'s policy) that have blocks at goal."""
+    policy = planner.policy
+    rng = np.random.default_rng(seed)
+    x, out = task.initial_state, []
+    for _ in range(steps):
+        step = policy.step(x, policy.goals.cost(x), 1.0, rng)
+        if step is not None:
+            x = step.state
+            if policy.goals.status(x)[0].any():
+                out.append(x)
+    return out
+
+
+def _shifted_counts(planner, x, push, distance, margin):
+    """(nominal, shifted left, shifted right): the placed blocks of ``x`` other than the push's
+    target that ``push`` over ``distance`` moves past their disturbance distance, as it is and
+    with its start shifted by ``margin`` across its direction, rolled out one by one."""
+    from rearrange_drake.core.planning.policy import disturbance_distances, disturbed_blocks
+
+    goals, engine = planner.policy.goals, planner.engine
+    at = goals.status(x)[0]
+    move = disturbance_distances(goals.arrays)
+    d = np.asarray(push.direction, dtype=float)
+    side = np.array([-d[1], d[0]])
+    out = []
+    for shift in (0.0, margin, -margin):
+        r = engine.push(x, np.asarray(push.start[:2], dtype=float) + shift * side, d, distance, greedy=False)
+        out.append(int(disturbed_blocks(x, at, r.state[None], [push.block], move)[0]))
+    return tuple(out)
+
+
+def test_disturbed_with_margin_counts_what_the_push_shifted_sideways_would_disturb():
+    task = _task(0)
+    planner = Planner(task)
+    planner.warmup()
+    policy = planner.policy
+    margin, checked, more = 1.5, 0, 0
+    for x in _placed_states(task, planner, seed=3)[::4]:
+        at = policy.goals.status(x)[0]
+        draws = improving_greedy_draws(planner, x, np.random.default_rng(checked))
+        if not draws:
+            continue
+        pushes = [p for p, _ in draws]
+        states = np.array([r.state for _, r in draws])
+        dist = np.array([r.distance for _, r in draws])
+        got = policy.disturbed_with_margin(x, at, states, pushes, dist, margin=margin)
+        plain = policy.disturbed_with_margin(x, at, states, pushes, dist, margin=0.0)
+        for j, (p, r) in enumerate(draws):
+            nominal, left, right = _shifted_counts(planner, x, p, r.distance, margin)
+            assert plain[j] == nominal
+            assert got[j] == max(nominal, left, right)
+            more += got[j] > nominal
+            checked += 1
+    assert checked >= 20 and more >= 3  # shifted pushes disturbed blocks the pushes as sampled spare
+
+
+def test_a_head_step_with_a_disturb_margin_spares_placed_blocks_before_it_cuts_transit():
+    """Of the improving greedy pushes a head step samples, one that disturbs the fewest placed
+    blocks with the margin is executed, the cheapest to reach of those; without the margin the
+    cheapest of all (so the margin changes the choice where a cheaper push disturbs more)."""
+    task = _task(0)
+    planner = Planner(task)
+    planner.warmup()
+    policy = planner.policy
+    margin, checked, differ = 1.5, 0, 0
+    for k, x in enumerate(_placed_states(task, planner, seed=5)[::3]):
+        previous = (-20.0 + 4.0 * (k % 10), 15.0, 1.0, 0.0)
+        guarded, plain = HeadTransit(previous, 20.0, 8, disturb_margin=margin), HeadTransit(previous, 20.0, 8)
+        cost = policy.goals.cost(x)
+        rng = np.random.default_rng(k)
+        replay, other = copy.deepcopy(rng), copy.deepcopy(rng)
+        policy.head_transit = guarded
+        step = policy.step(x, cost, 1.0, rng, head=True)
+        policy.head_transit = plain
+        cheapest = policy.step(x, cost, 1.0, other, head=True)
+        policy.head_transit = None
+        draws = improving_greedy_draws(planner, x, replay)
+        if step is None:
+            assert not draws and cheapest is None
+            continue
+        scored = [(max(_shifted_counts(planner, x, p, r.distance, margin)), guarded.cost(p), p) for p, r in draws]
+        fewest = min(s[0] for s in scored)
+        assert max(_shifted_counts(planner, x, step.push, step.distance, margin)) == fewest
+        assert guarded.cost(step.push) == pytest.approx(min(c for n, c, _ in scored if n == fewest))
+        assert cheapest is not None and plain.cost(cheapest.push) == pytest.approx(min(c for _, c, _ in scored))
+        differ += cheapest.push != step.push
+        checked += 1
+    assert checked >= 10 and differ >= 2
+
+
+def _perfect_world_decisions(task, settings, *, seed, pushes):
+    """The decisions of a Replanner whose every push lands exactly where the surrogate predicts:
+    (observed state, decision) for up to ``pushes`` pushes, and the replanner."""
+    r = Replanner(task, settings, seed=seed)
+    r.warmup()
+    d, mem = r.start(task.initial_state)
+    out = [(task.initial_state, d)]
+    while d.kind not in ("solved", "failed") and len(out) < pushes:
+        x = d.step.state
+        d, mem = r.after_push(x, mem, aborted=False)
+        out.append((x, d))
+    return out, r
+
+
+def test_a_push_that_disturbs_placed_blocks_with_the_head_margin_is_replanned_not_followed():
+    """With ``head_disturb_margin``, every push the loop follows or repairs disturbs no placed
+    block with the margin (rolled out from the observed state); without it, some followed
+    pushes do, so the guard had work to do."""
+    task = _task(0, greedy_distance=20, random_distance=10)
+    margin = 1.5
+    base = ReplanSettings(first_plan_time_s=5.0, replan_time_s=5.0, max_iterations=200, head_turn_cost=20.0,
+                          greedy_head_steps=3, replan_at_random=True)
+
+    def margined(r, x, step):
+        first = r.resimulate(x, [step])
+        return 0 if not first or not step.push.greedy else r._head_disturbs(x, first[0], r.goals.status(x)[0])
+
+    for guard, seed in ((None, 1), (margin, 1)):
+        decisions, r = _perfect_world_decisions(task, replace(base, head_disturb_margin=guard), seed=seed, pushes=120)
+        r.settings = replace(r.settings, head_disturb_margin=margin)  # count with the margin in both runs
+        followed = [margined(r, x, d.step) for x, d in decisions if d.kind in ("follow", "repair")]
+        assert len(followed) >= 10
+        if guard is None:
+            assert max(followed) > 0
+        else:
+            assert max(followed) == 0
+
+
+def test_head_disturb_margin_settings_are_checked_and_converted():
+    task = _task(0)
+    mpu = 0.00635
+    s = replan_settings(ClosedLoopConfig(head_disturb_margin_m=0.002), meters_per_unit=mpu, problem=task.problem,
+                        table_xy_bounds_m=(-1.0, 1.0, -1.0, 1.0))
+    assert s.head_disturb_margin == pytest.approx(0.002 / mpu)
+    assert ClosedLoopConfig().head_disturb_margin_m is None and ReplanSettings().head_disturb_margin is None
+    assert [f for f, _ in closed_loop_errors(ClosedLoopConfig(head_disturb_margin_m=-0.001))] == [
+        "head_disturb_margin_m"]
+    errors = closed_loop_errors(ClosedLoopConfig(head_disturb_margin_m=0.002, head_turn_cost_m_per_rad=None))
+    assert errors == [("head_disturb_margin_m", "needs head_turn_cost_m_per_rad (the replan's head is chosen "
+                                                "with both)")]
+    with pytest.raises(ValueError, match="head_disturb_margin must be a number >= 0"):
+        ReplanSettings(head_turn_cost=1.0, head_disturb_margin=math.nan)
+    with pytest.raises(ValueError, match="head_disturb_margin needs head_turn_cost"):
+        ReplanSettings(head_disturb_margin=1.0)
+    with pytest.raises(ValueError, match="disturb_margin must be a number >= 0 or None"):
+        HeadTransit((0.0, 0.0, 1.0, 0.0), 1.0, disturb_margin=-1.0)

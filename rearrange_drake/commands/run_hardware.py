@@ -16,7 +16,6 @@ interrupted (the arm held its position first).
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 

@@ -119,6 +119,14 @@ class ClosedLoopConfig:
       ``benchmarks/push_cycle.md``). A replan warm-started from the rest of the plan starts
       with one of that plan's next K pushes, or a greedy push put before them, where that leaves
       the warm start as good. None: as every greedy push (the paper's).
+    - ``head_disturb_margin_m`` (metres; needs ``head_turn_cost_m_per_rad``): set, a greedy push
+      the loop would follow or repair is not sent if, rolled out on the surrogate from the
+      observed state with its line shifted sideways by this much either way, it moves a placed
+      block by more than a third of its tolerance: the loop replans, and the replan's head is
+      one of the greedy pushes considered that disturbs the fewest placed blocks so, then the
+      one the arm reaches soonest. Of the 6490 greedy pushes in nine Drake Word-IcRa logs, the
+      4485 that disturb no placed block with 2 mm placed 888 blocks and lost 181; the other
+      2005 placed 541 and lost 860 (``benchmarks/closed_loop.md``). None: off.
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
@@ -198,6 +206,7 @@ class ClosedLoopConfig:
     head_random_candidates: Optional[int] = None
     head_turn_cost_m_per_rad: Optional[float] = 0.35
     head_greedy_candidates: int = 8
+    head_disturb_margin_m: Optional[float] = None
     planning_clock: Optional[str] = None
     greedy_head_steps: int = 3
     replan_at_random: bool = True
@@ -244,6 +253,9 @@ def closed_loop_errors(config: ClosedLoopConfig) -> list[tuple[str, str]]:
     nonneg("disturb_penalty_m", allow_none=True)
     nonneg("greedy_distance_m", allow_none=True, positive=True)
     nonneg("head_turn_cost_m_per_rad", allow_none=True)
+    nonneg("head_disturb_margin_m", allow_none=True)
+    if config.head_disturb_margin_m is not None and config.head_turn_cost_m_per_rad is None:
+        out.append(("head_disturb_margin_m", "needs head_turn_cost_m_per_rad (the replan's head is chosen with both)"))
     nonneg("settle_s")
     nonneg("observe_s", allow_none=True)
     nonneg("confirm_s")

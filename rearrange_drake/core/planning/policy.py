@@ -21,7 +21,9 @@ nudged within its tolerance is free; in a real plant the pushes that nudge place
 more of them than they place (``benchmarks/closed_loop.md``). 0: no penalty, the paper's policy.
 With :attr:`EpsilonGreedyPolicy.head_transit` set (a closed loop's plans), a greedy push at a
 plan's head is, of several sampled that lower the cost, the cheapest for the robot to reach
-from its last push (:mod:`.transit`).
+from its last push (:mod:`.transit`); with its ``disturb_margin`` set, of those that disturb the
+fewest placed blocks counting the ones the push would disturb with its line shifted sideways by the
+margin (:meth:`EpsilonGreedyPolicy.disturbed_with_margin`).
 With ``random_candidates`` K > 1 a random step samples K random pushes, rolls them out as one
 batch and executes the valid one that disturbs the fewest blocks at goal in that sense (the first
 sampled of those tied), so that a random push does not scatter placed blocks a real plant then
@@ -207,7 +209,9 @@ class EpsilonGreedyPolicy:
         """Of ``head.candidates`` greedy pushes sampled from ``state`` (of cost ``cost``), the one
         cheapest to reach from ``head.previous`` (:meth:`HeadTransit.cost`; the first sampled of
         those tied) among those that lower the cost as a greedy push must (below ``cost``, with
-        the penalty and the least gain the policy sets); None if none does."""
+        the penalty and the least gain the policy sets); None if none does. With
+        ``head.disturb_margin`` set, of those that disturb the fewest placed blocks with that
+        margin (:meth:`disturbed_with_margin`)."""
         if at_goal is None or target is None:
             at_goal, target = self.goals.status(state)
         pushes = self.candidates(state, at_goal, target, rng, greedy=True, count=head.candidates)
@@ -220,7 +224,13 @@ class EpsilonGreedyPolicy:
         if not ok.any():
             return None
         idx = np.flatnonzero(ok)
-        j = int(idx[np.argmin([head.cost(pushes[i]) for i in idx])])
+        transit = np.array([head.cost(pushes[i]) for i in idx])
+        if head.disturb_margin is None:
+            j = int(idx[np.argmin(transit)])
+        else:  # fewest placed blocks disturbed, with the margin, first; then the cheapest to reach
+            disturbed = self.disturbed_with_margin(state, at_goal, b.states[idx], [pushes[i] for i in idx],
+                                                   b.distance[idx], margin=head.disturb_margin)
+            j = int(idx[np.lexsort((transit, disturbed))[0]])
         return PlanStep(pushes[j], float(b.distance[j]), np.array(b.states[j]), float(b.cost[j]))
 
     def _gentlest_random(self, state, at_goal, target, rng, *, count: int) -> PlanStep | None:
@@ -260,6 +270,28 @@ class EpsilonGreedyPolicy:
         """(B,) the blocks at goal in ``state``, other than each push's target, that each of
         ``new_states`` (B, n, 3) has moved past their disturbance distance."""
         return disturbed_blocks(state, at_goal, new_states, targets, self._disturb_move)
+
+    def disturbed_with_margin(self, state: np.ndarray, at_goal: np.ndarray, new_states: np.ndarray,
+                              pushes: list[Push], distances: np.ndarray, *, margin: float) -> np.ndarray:
+        """(B,) the most blocks at goal in ``state`` (other than each push's target) that each of
+        ``pushes``, executed over ``distances`` to ``new_states`` (B, n, 3), moves past their
+        disturbance distance, or would move with its start shifted by ``margin`` (length units)
+        to either side across its direction (rolled out again over the same distance, not
+        steered; a shifted start on a block moves nothing). Margin 0: :meth:`_disturbed`."""
+        targets = [p.block for p in pushes]
+        count = self._disturbed(state, at_goal, new_states, targets)
+        m = float(margin)
+        if m <= 0.0 or not len(pushes) or not at_goal.any():
+            return count
+        starts = np.array([p.start[:2] for p in pushes], dtype=np.float64)
+        dirs = np.array([p.direction for p in pushes], dtype=np.float64)
+        side = np.stack([-dirs[:, 1], dirs[:, 0]], axis=1)
+        dist = np.asarray(distances, dtype=np.float64)
+        b = self.engine.push_batch(state, np.concatenate([starts + m * side, starts - m * side]),
+                                   np.concatenate([dirs, dirs]), np.concatenate([dist, dist]),
+                                   np.zeros(2 * len(pushes), dtype=bool))
+        shifted = self._disturbed(state, at_goal, b.states, targets + targets)
+        return np.maximum(count, np.maximum(shifted[:len(pushes)], shifted[len(pushes):]))
 
     def _penalty(self, state: np.ndarray, at_goal: np.ndarray, new_states: np.ndarray, targets) -> np.ndarray:
         """(B,) ``disturb_penalty`` times :meth:`_disturbed`."""

@@ -108,6 +108,14 @@ class ReplanSettings:
       the rest of the plan starts instead with one of the warm start's first K pushes, the
       cheapest to reach that, moved to the front, leaves the warm start as good. None: as every
       greedy push.
+    - ``head_disturb_margin`` (length units; needs ``head_turn_cost``): set, the greedy push the
+      loop sends should disturb no placed block even with its line shifted sideways by this
+      much either way (:meth:`~rearrange_drake.core.planning.policy.EpsilonGreedyPolicy.disturbed_with_margin`,
+      rolled out from the observed state). A followed or repaired push that would is not sent:
+      the loop replans, and the replan's head is, of the greedy pushes considered (the warm
+      start's first ``head_greedy_candidates``, then as many sampled), one that disturbs the
+      fewest placed blocks so, then the cheapest to reach; the replan's push is sent whatever
+      it disturbs. None: the search's pushes as they come.
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
@@ -150,6 +158,7 @@ class ReplanSettings:
     head_random_candidates: int | None = None
     head_turn_cost: float | None = None
     head_greedy_candidates: int = 8
+    head_disturb_margin: float | None = None
     clock: str = "wall"
     greedy_head_steps: int = 0
     replan_at_random: bool = False
@@ -177,6 +186,12 @@ class ReplanSettings:
             check_planner_value("greedy_candidates", self.head_greedy_candidates)
         except ValueError as exc:
             raise ValueError(f"head_greedy_candidates {exc}") from None
+        m = self.head_disturb_margin
+        if m is not None:
+            if not (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and m >= 0):
+                raise ValueError(f"head_disturb_margin must be a number >= 0 (or None), got {m!r}")
+            if self.head_turn_cost is None:
+                raise ValueError("head_disturb_margin needs head_turn_cost (the replan's head is chosen with both)")
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not (isinstance(self.greedy_head_steps, int) and self.greedy_head_steps >= 0):
@@ -298,7 +313,8 @@ class Replanner:
         if outcome == "done" and mem.sent is not None and mem.sent.state is not None:
             pos, yaw = pose_errors(self.task, x, mem.sent.state)
             dev, dev_rad = float(pos.max()), float(yaw.max())
-            if dev <= s.deviation and dev_rad <= s.deviation_rad and plan and not self._replan_first(plan):
+            if (dev <= s.deviation and dev_rad <= s.deviation_rad and plan and not self._replan_first(plan)
+                    and not self._risky_head(x, plan)):
                 kind = "follow"
         if outcome == "aborted":
             plan = mem.plan  # the rest assumed the aborted push happened: repair or replan it
@@ -309,7 +325,7 @@ class Replanner:
             # never keep a forbidden push, neither in a repair nor in the warm start
             allowed = self._allowed_prefix(x, repaired, forbidden)
             if (repaired and len(allowed) == len(repaired) and self.goals.is_terminal(repaired[-1].state)
-                    and not self._replan_first(repaired)):
+                    and not self._replan_first(repaired) and not self._risky_head(x, repaired)):
                 plan, kind = tuple(repaired), "repair"
                 repairs += 1
             if (kind is None and (s.greedy_head_steps or s.replan_at_random) and repaired
@@ -384,7 +400,26 @@ class Replanner:
         if s.head_turn_cost is None or mem.sent is None or outcome is None:
             return None
         done = mem.sent.distance if outcome == "done" else 0.0
-        return HeadTransit(end_pose(mem.sent.push, done), float(s.head_turn_cost), s.head_greedy_candidates)
+        return HeadTransit(end_pose(mem.sent.push, done), float(s.head_turn_cost), s.head_greedy_candidates,
+                           disturb_margin=s.head_disturb_margin)
+
+    def _head_disturbs(self, x: np.ndarray, step: PlanStep, at_goal: np.ndarray) -> int:
+        """The placed blocks (``at_goal`` in ``x``) that ``step``, rolled out from ``x``, disturbs
+        with ``head_disturb_margin`` (0 for a random push: the guard is for greedy ones)."""
+        if not step.push.greedy or not at_goal.any():
+            return 0
+        return int(self.planner.policy.disturbed_with_margin(
+            x, at_goal, step.state[None], [step.push], np.array([step.distance]),
+            margin=self.settings.head_disturb_margin)[0])
+
+    def _risky_head(self, x: np.ndarray, plan) -> bool:
+        """Whether the next push of ``plan`` may not be sent as it is: ``head_disturb_margin`` is
+        set and that push, rolled out again from the observed ``x``, disturbs placed blocks with
+        it (a push that does nothing from ``x`` is left to the loop's other rules)."""
+        if self.settings.head_disturb_margin is None or not plan or not plan[0].push.greedy:
+            return False
+        first = self.resimulate(x, plan[:1])
+        return bool(first) and self._head_disturbs(x, first[0], self.goals.status(x)[0]) > 0
 
     def _cheaper_head(self, x: np.ndarray, warm: list[PlanStep], head: HeadTransit, forbidden,
                       rng: np.random.Generator) -> list[PlanStep]:
@@ -394,7 +429,13 @@ class Replanner:
         greedy pushes 1 .. ``head.candidates`` - 1, cheapest first, moved to the front (the rest
         re-simulated after it); then the greedy push from ``x`` of ``head.candidates`` sampled
         (with ``rng``) that is cheapest to reach, put before it. ``warm`` itself if none is."""
-        here = head.cost(warm[0].push)
+        at_goal = self.goals.status(x)[0]
+        guarded = head.disturb_margin is not None
+
+        def key(step: PlanStep) -> tuple[int, float]:  # step rolled out from x
+            return (self._head_disturbs(x, step, at_goal) if guarded else 0, head.cost(step.push))
+
+        here = key(warm[0])
         terminal = warm[-1].state is not None and bool(self.goals.is_terminal(warm[-1].state))
 
         def as_good(order, first):
@@ -404,21 +445,32 @@ class Replanner:
             ok = self.goals.is_terminal(out[-1].state) if terminal else out[-1].cost <= warm[-1].cost + 1e-9
             return out if ok else None
 
-        later = sorted((head.cost(warm[j].push), j) for j in range(1, min(len(warm), head.candidates)))
-        for c, j in later:
-            if c >= here - 1e-9:
+        def better(k: tuple[int, float]) -> bool:
+            return k[0] < here[0] or (k[0] == here[0] and k[1] < here[1] - 1e-9)
+
+        later = []
+        for j in range(1, min(len(warm), head.candidates)):
+            if not warm[j].push.greedy:
+                continue
+            if not guarded:  # the transit alone: no rollout needed to rank it
+                later.append(((0, head.cost(warm[j].push)), j))
+                continue
+            first = self.resimulate(x, [warm[j]])
+            if first:
+                later.append((key(first[0]), j))
+        for k, j in sorted(later):
+            if not better(k):
                 break
-            if warm[j].push.greedy:
-                out = as_good([warm[j]] + warm[:j] + warm[j + 1:], warm[j].push)
-                if out is not None:
-                    return out
+            out = as_good([warm[j]] + warm[:j] + warm[j + 1:], warm[j].push)
+            if out is not None:
+                return out
         policy = self.planner.policy
         policy.reject = rejecter(self.task, forbidden) if forbidden else None
         try:
             step = policy.nearest_greedy(x, self.goals.cost(x), rng, head)
         finally:
             policy.reject = None
-        if step is not None and head.cost(step.push) < here - 1e-9:
+        if step is not None and better(key(step)):
             out = as_good([step] + warm, step.push)
             if out is not None:
                 return out

@@ -46,17 +46,25 @@ class HeadTransit:
     """How a plan's first greedy push is chosen (not in the paper): of ``candidates`` greedy
     pushes sampled from the plan's start, the one that lowers the cost (as any greedy push
     must) and is cheapest to reach (:func:`transit_cost` with ``turn_cost``, length units per
-    radian) from ``previous``, the :func:`end_pose` of the push the robot executed last."""
+    radian) from ``previous``, the :func:`end_pose` of the push the robot executed last.
+    ``disturb_margin`` (length units; None: unused): of those, only the ones that disturb the
+    fewest placed blocks, counting those the push would disturb with its line shifted sideways
+    by the margin (:meth:`~rearrange_drake.core.planning.policy.EpsilonGreedyPolicy.disturbed_with_margin`)."""
 
     previous: tuple[float, float, float, float]
     turn_cost: float
     candidates: int = 8
+    disturb_margin: float | None = None
 
     def __post_init__(self):
         if len(self.previous) != 4 or not all(math.isfinite(float(v)) for v in self.previous):
             raise ValueError(f"previous must be 4 finite numbers (x, y, direction x, direction y), got {self.previous!r}")
         if not (math.isfinite(float(self.turn_cost)) and float(self.turn_cost) >= 0.0):
             raise ValueError(f"turn_cost must be a number >= 0, got {self.turn_cost!r}")
+        m = self.disturb_margin
+        if m is not None and not (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m)
+                                  and m >= 0.0):
+            raise ValueError(f"disturb_margin must be a number >= 0 or None, got {m!r}")
         try:
             check_planner_value("greedy_candidates", self.candidates)  # the same bound as a greedy step's
         except ValueError as exc:

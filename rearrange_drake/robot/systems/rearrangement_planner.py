@@ -53,7 +53,9 @@ def replan_settings(config: ClosedLoopConfig, *, meters_per_unit: float, problem
                           head_random_candidates=config.head_random_candidates,
                           head_turn_cost=(None if config.head_turn_cost_m_per_rad is None
                                           else config.head_turn_cost_m_per_rad / mpu),
-                          head_greedy_candidates=config.head_greedy_candidates)
+                          head_greedy_candidates=config.head_greedy_candidates,
+                          head_disturb_margin=(None if config.head_disturb_margin_m is None
+                                               else config.head_disturb_margin_m / mpu))
 
 
 class RearrangementPlanner(PushLoop):
