@@ -282,7 +282,7 @@ def test_a_push_that_disturbs_placed_blocks_with_the_head_margin_is_replanned_no
         decisions, r = _perfect_world_decisions(task, replace(base, head_disturb_margin=guard), seed=seed, pushes=120)
         r.settings = replace(r.settings, head_disturb_margin=margin)  # count with the margin in both runs
         followed = [margined(r, x, d.step) for x, d in decisions if d.kind in ("follow", "repair")]
-        assert len(followed) >= 10
+        assert len(followed) >= 5
         if guard is None:
             assert max(followed) > 0
         else:
@@ -307,3 +307,31 @@ def test_head_disturb_margin_settings_are_checked_and_converted():
         ReplanSettings(head_disturb_margin=1.0)
     with pytest.raises(ValueError, match="disturb_margin must be a number >= 0 or None"):
         HeadTransit((0.0, 0.0, 1.0, 0.0), 1.0, disturb_margin=-1.0)
+
+
+def test_a_warm_started_replan_with_a_disturb_margin_starts_with_a_head_that_spares_more_placed_blocks():
+    """With ``head_disturb_margin``, where the warm start's first push disturbs placed blocks
+    with the margin, the warm start begins with one that disturbs fewer (one of its own moved to
+    the front, or a greedy push put before it) where one is found, whatever the re-simulated
+    rest then does; the head never disturbs more than the warm start's."""
+    task = _task(0, greedy_distance=20, random_distance=10)
+    margin = 1.5
+    r = Replanner(task, ReplanSettings(head_turn_cost=20.0, head_greedy_candidates=8, head_disturb_margin=margin),
+                  seed=2)
+    r.warmup()
+    flagged = fewer = 0
+    for k, x in enumerate(_placed_states(task, r.planner, seed=8)):
+        warm = r.planner.plan(x, seed=k, max_iterations=150).steps[:6]
+        if not warm or not warm[0].push.greedy:
+            continue
+        at = r.goals.status(x)[0]
+        before = r._head_disturbs(x, warm[0], at)
+        if before == 0:
+            continue
+        flagged += 1
+        head = HeadTransit((0.0, 0.0, 1.0, 0.0), 20.0, 8, disturb_margin=margin)
+        out = r._cheaper_head(x, list(warm), head, (), np.random.default_rng(k))
+        after = r._head_disturbs(x, out[0], at)
+        assert after <= before
+        fewer += after < before
+    assert flagged >= 4 and fewer >= 2

@@ -114,8 +114,9 @@ class ReplanSettings:
       rolled out from the observed state). A followed or repaired push that would is not sent:
       the loop replans, and the replan's head is, of the greedy pushes considered (the warm
       start's first ``head_greedy_candidates``, then as many sampled), one that disturbs the
-      fewest placed blocks so, then the cheapest to reach; the replan's push is sent whatever
-      it disturbs. None: the search's pushes as they come.
+      fewest placed blocks so, then the cheapest to reach; one that disturbs fewer than the
+      warm start's head goes first even where the warm start does less after it. The replan's
+      push is sent whatever it disturbs. None: the search's pushes as they come.
     - ``clock``: what the planning budgets count: ``wall`` seconds, or ``cpu`` seconds of this
       process (the same search whatever else runs on the machine; the pause of the loop then
       grows with the load).
@@ -428,7 +429,11 @@ class Replanner:
         ``warm`` did, else at no higher cost, with no forbidden push. Tried in turn: each of its
         greedy pushes 1 .. ``head.candidates`` - 1, cheapest first, moved to the front (the rest
         re-simulated after it); then the greedy push from ``x`` of ``head.candidates`` sampled
-        (with ``rng``) that is cheapest to reach, put before it. ``warm`` itself if none is."""
+        (with ``rng``) that is cheapest to reach, put before it. ``warm`` itself if none is.
+        With ``head.disturb_margin`` set, pushes are ranked by the placed blocks they disturb
+        with the margin first (:meth:`_head_disturbs`), then by transit; one that disturbs fewer
+        than the warm start's head is taken wherever the re-simulated warm start after it goes
+        (the search goes on from there), the "as good" test applies among equals."""
         at_goal = self.goals.status(x)[0]
         guarded = head.disturb_margin is not None
 
@@ -438,10 +443,12 @@ class Replanner:
         here = key(warm[0])
         terminal = warm[-1].state is not None and bool(self.goals.is_terminal(warm[-1].state))
 
-        def as_good(order, first):
+        def as_good(order, first, spares_more=False):
             out = self.resimulate(x, order)
             if not out or out[0].push is not first or len(self._allowed_prefix(x, out, forbidden)) < len(out):
                 return None
+            if spares_more:  # a head that disturbs fewer placed blocks than the warm start's
+                return out
             ok = self.goals.is_terminal(out[-1].state) if terminal else out[-1].cost <= warm[-1].cost + 1e-9
             return out if ok else None
 
@@ -461,7 +468,7 @@ class Replanner:
         for k, j in sorted(later):
             if not better(k):
                 break
-            out = as_good([warm[j]] + warm[:j] + warm[j + 1:], warm[j].push)
+            out = as_good([warm[j]] + warm[:j] + warm[j + 1:], warm[j].push, spares_more=k[0] < here[0])
             if out is not None:
                 return out
         policy = self.planner.policy
@@ -471,7 +478,7 @@ class Replanner:
         finally:
             policy.reject = None
         if step is not None and better(key(step)):
-            out = as_good([step] + warm, step.push)
+            out = as_good([step] + warm, step.push, spares_more=key(step)[0] < here[0])
             if out is not None:
                 return out
         return warm
