@@ -31,13 +31,24 @@ import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
-from types import SimpleNamespace
 from pathlib import Path
+from types import SimpleNamespace
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "closed_loop_drake.jsonl"
 RUNS = HERE / "results" / "closed_loop_drake_runs"
 PAPER = {"sorting-32": "5/5", "word-icra": "3/5"}
+
+
+def non_negative(text: str) -> float:
+    """An argparse type: a finite number >= 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
+    if not (v >= 0.0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return v
 
 
 def seeds(text: str) -> list[int]:
@@ -557,7 +568,7 @@ def main(argv=None) -> int:
     z.add_argument("--alternatives", type=int, default=0, metavar="K",
                    help="also sample K random pushes from each push's state: in how many states does one disturb "
                         "no block at goal (0: skip)")
-    z.add_argument("--margin", type=float, default=0.0, metavar="M",
+    z.add_argument("--margin", type=non_negative, default=0.0, metavar="M",
                    help="also count, for greedy pushes, the blocks at goal each disturbs with its start shifted M "
                         "problem units to either side (0: skip)")
     z.set_defaults(func=cmd_disturbances)
