@@ -12,6 +12,7 @@ import pytest
 from conftest import improving_greedy_draws, record_plan_calls, two_class_sort_task
 from rearrange_drake.core.planning.actions import Push
 from rearrange_drake.core.planning.planner import Planner
+from rearrange_drake.core.planning.policy import disturbance_distances, disturbed_blocks
 from rearrange_drake.core.planning.replanning import Replanner, ReplanSettings
 from rearrange_drake.core.planning.transit import HeadTransit, end_pose, fence_turn_rad, transit_cost
 from rearrange_drake.robot.closed_loop_config import ClosedLoopConfig, closed_loop_errors
@@ -178,8 +179,6 @@ def _shifted_counts(planner, x, push, distance, margin):
     """(nominal, shifted left, shifted right): the placed blocks of ``x`` other than the push's
     target that ``push`` over ``distance`` moves past their disturbance distance, as it is and
     with its start shifted by ``margin`` across its direction, rolled out one by one."""
-    from rearrange_drake.core.planning.policy import disturbance_distances, disturbed_blocks
-
     goals, engine = planner.policy.goals, planner.engine
     at = goals.status(x)[0]
     move = disturbance_distances(goals.arrays)
@@ -193,6 +192,8 @@ def _shifted_counts(planner, x, push, distance, margin):
 
 
 def test_disturbed_with_margin_counts_what_the_push_shifted_sideways_would_disturb():
+    """The count with a margin is the most of the push as sent and of its start shifted to
+    either side, each rolled out alone; margin 0 is the count as sent."""
     task = _task(0)
     planner = Planner(task)
     planner.warmup()

@@ -126,7 +126,9 @@ class ClosedLoopConfig:
       one of the greedy pushes considered that disturbs the fewest placed blocks so, then the
       one the arm reaches soonest. Of the 6490 greedy pushes in nine Drake Word-IcRa logs, the
       4485 that disturb no placed block with 2 mm placed 888 blocks and lost 181; the other
-      2005 placed 541 and lost 860 (``benchmarks/closed_loop.md``). None: off.
+      2005 placed 541 and lost 860. But with 2 mm the loop lost no fewer blocks on Word-IcRa,
+      in Drake or in the Box2D proxy (one seed each): the pushes it sent instead lost blocks
+      too (``benchmarks/closed_loop.md``). None: off.
     - ``replan_shorten_time_s``: at most this much of each replan after the first goes to
       shortening its plan once TERMINAL (the problem's ``planner.shorten_time_s`` bounds it and
       sets the first plan's; ``benchmarks/plan_length.md``).
