@@ -1,6 +1,7 @@
 """rearrange bench / report: trial records, resumption, statistics, CLI errors."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -70,6 +71,22 @@ def test_corrupt_middle_line_is_an_error_naming_the_line(tmp_path):
         read_trials(p)
 
 
+# Loaded by the interrupted campaign's processes only (through PYTHONPATH): a trial of seed 1 or
+# more waits until its worker is terminated, so the campaign is midway whatever the load on the
+# machine when the test's Ctrl-C arrives (with trials of a few milliseconds, a busy machine had
+# let it finish before the test noticed its third trial).
+_HOLD_LATER_SEEDS = """
+import time
+import rearrange_drake.bench.trial as _trial
+_outcome = _trial.trial_outcome
+def trial_outcome(spec):
+    if spec.seed >= 1:
+        time.sleep(600)
+    return _outcome(spec)
+_trial.trial_outcome = trial_outcome
+"""
+
+
 def test_campaign_killed_midway_resumes_to_the_same_trials_none_twice(tmp_path):
     out = tmp_path / "camp"
     cmd = [sys.executable, "-m", "rearrange_drake", "bench", *TINY, "--trials", "6", "--workers", "2",
@@ -80,15 +97,21 @@ def test_campaign_killed_midway_resumes_to_the_same_trials_none_twice(tmp_path):
     expected = sorted(_keys(ref))
     assert len(expected) == 24
 
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=default_sigint)
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(_HOLD_LATER_SEEDS)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(hook), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=default_sigint,
+                            env=env)
     trials = out / "trials.jsonl"
+    seed0 = sorted(k for k in expected if k.endswith("/0"))
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not trials.exists() or len(_keys(out)) < 3):
+    while time.monotonic() < deadline and (not trials.exists() or len(_keys(out)) < len(seed0)):
         time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)  # Ctrl-C midway
+    proc.send_signal(signal.SIGINT)  # Ctrl-C midway: the seed-0 trials done, the others held
     assert proc.wait(timeout=60) == 130
     partial = _keys(out)
-    assert 3 <= len(partial) < 24 and len(set(partial)) == len(partial)
+    assert sorted(partial) == seed0
 
     assert main(["bench", *TINY, "--trials", "6", "--workers", "2", "--out", str(out), "--quiet"]) == 0
     keys = _keys(out)
