@@ -133,7 +133,8 @@ def test_hungarian_rectangular(rng):
         assert total == pytest.approx(C[np.arange(n), assign].sum())
 
 
-def test_incremental_tracker_matches_full_cost(rng):
+@pytest.mark.parametrize("region_dead_zone", [0.0, 0.5])
+def test_incremental_tracker_matches_full_cost(rng, region_dead_zone):
     from rearrange_drake.core.goals import total_cost, tracker_init, tracker_update
 
     p = make_problem([{"name": "a", "count": 6}, {"name": "b", "count": 5}],
@@ -142,7 +143,8 @@ def test_incremental_tracker_matches_full_cost(rng):
                        "tolerance": 1},
                       {"blocks": {"class": "b"}, "type": "assignment", "points": [[9, 9, 0], [-9, -9, 0]],
                        "capacity": "unlimited", "tolerance": 6}])
-    ga = Goals(p.make_task(0)).arrays
+    ga = Goals(p.make_task(0), region_dead_zone=region_dead_zone).arrays
+    assert ga.dead_zone.tolist() == [0.0, 6.0 * region_dead_zone]
     s = random_state(rng, 11)
     n, M, S, G = 11, len(ga.members), len(ga.slots), len(ga.unlimited)
     bval, u, v = np.empty(n), np.empty(M + G), np.empty(S + G)

@@ -239,10 +239,14 @@ def scale() -> dict[str, dict]:
         pts = [(r, r), (-r, r), (-r, -r), (r, -r)] if k == 4 else [(x, y) for y in (-r, r)
                                                                       for x in (-1.3 * r, 0.0, 1.3 * r)]
         tol = r if k == 4 else 0.62 * r
+        # sort-300: the paper's cost packs each class towards its point and walls in blocks of
+        # other classes (270/300 at goal after 600 s); with a dead zone of half the tolerance the
+        # search stops packing a class once inside it (benchmarks/generality.md)
+        extra = {"region_dead_zone": 0.5} if n == 300 else {}
         out[name] = _base(
             name, f"Sort {k} colours x {n // k} blocks ({n} blocks) on a {size} x {size} table",
             size=size, blocks=_classes([n // k] * k), goals=_sort_goals(pts, [round(tol, 3)] * k),
-            planner=_planner(limit, greedy_distance=50, random_distance=25, greedy_probability=0.75))
+            planner=_planner(limit, greedy_distance=50, random_distance=25, greedy_probability=0.75, **extra))
     return out
 
 

@@ -80,3 +80,4 @@ planner:
   greedy_probability: 0.75
   rho0: 1.7
   time_limit_s: 600
+  region_dead_zone: 0.5

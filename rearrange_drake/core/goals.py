@@ -16,6 +16,13 @@ its distance is within the group's tolerance; TERMINAL is every constrained bloc
 goal at once (for assignment groups: a one-to-one matching with every block within
 tolerance exists).
 
+A search may steer by a cost with a *dead zone* (``region_dead_zone``, not in the paper): in
+a group whose blocks share points (an unlimited group of more than one block, e.g. a sorting
+region), a block adds nothing to the cost once within that fraction of the tolerance of its
+point, so that greedy pushes stop packing a region's blocks towards its point (where they wall
+in blocks of other classes) once they are well inside it. Which blocks are at goal does not
+change.
+
 Compiled kernels take a :class:`GoalArrays` tuple so that the surrogate can evaluate
 the cost inside its rollout loop.
 """
@@ -49,10 +56,15 @@ class GoalArrays(NamedTuple):
     tolerance: np.ndarray  # (G,)
     period: np.ndarray  # (n,) symmetry period of each block [rad]
     block_group: np.ndarray  # (n,) group of each block, -1 if unconstrained
+    dead_zone: np.ndarray  # (G,) weighted distance to its slot within which a block adds no cost
 
 
-def goal_arrays(task: Task) -> GoalArrays:
-    """Flatten a task's goal groups."""
+def goal_arrays(task: Task, *, region_dead_zone: float = 0.0) -> GoalArrays:
+    """Flatten a task's goal groups. ``region_dead_zone`` (a fraction of the tolerance, in
+    [0, 1)): the dead zone of every unlimited group of more than one block (the module
+    docstring); other groups have none."""
+    if not 0.0 <= region_dead_zone < 1.0:
+        raise ValueError(f"region_dead_zone must be in [0, 1), got {region_dead_zone!r}")
     n = task.problem.num_blocks
     members, mptr, slots, sptr = [], [0], [], [0]
     block_group = -np.ones(n, dtype=np.int64)
@@ -73,6 +85,8 @@ def goal_arrays(task: Task) -> GoalArrays:
         tolerance=np.array([g.tolerance for g in task.goals], dtype=np.float64),
         period=period,
         block_group=block_group,
+        dead_zone=np.array([region_dead_zone * g.tolerance if g.unlimited and len(g.block_ids) > 1 else 0.0
+                            for g in task.goals], dtype=np.float64),
     )
 
 
@@ -175,7 +189,7 @@ def group_cost(state, ga, g):
     if ga.unlimited[g]:
         total = 0.0
         for a in range(d.shape[0]):
-            total += d[a].min()
+            total += max(0.0, d[a].min() - ga.dead_zone[g])
         return total
     assign = np.empty(d.shape[0], dtype=np.int64)
     return hungarian(d, assign)
@@ -194,7 +208,8 @@ def total_cost(state, ga):
 def tracker_init(state, ga, bval, u, v, assign, gcost):
     """Start incremental cost tracking of ``state``; returns the total cost.
 
-    ``bval`` (n): each block's distance to its current goal slot; ``u`` (M + G) and
+    ``bval`` (n): each block's distance to its current goal slot (less its group's dead
+    zone, at least 0); ``u`` (M + G) and
     ``v`` (S + G): per-group dual potentials, ``assign`` (M): slot of each member
     (assignment groups), ``gcost`` (G): group costs. See :func:`tracker_update`.
     """
@@ -213,7 +228,7 @@ def _group_full(state, ga, g, bval, u, v, assign):
     total = 0.0
     if ga.unlimited[g]:
         for a in range(m1 - m0):
-            bval[ga.members[m0 + a]] = d[a].min()
+            bval[ga.members[m0 + a]] = max(0.0, d[a].min() - ga.dead_zone[g])
             total += bval[ga.members[m0 + a]]
         return total
     total = hungarian_duals(d, assign[m0:m1], u[m0 + g:m1 + g + 1], v[s0 + g:s1 + g + 1])
@@ -254,7 +269,7 @@ def tracker_update(state, ga, moved, bval, u, v, assign, gcost):
                                        w[0], w[1], w[2], per)
                     if dk < best:
                         best = dk
-                bval[b] = best
+                bval[b] = max(0.0, best - ga.dead_zone[g])
             elif ok:
                 # reduced costs of this row against the fixed column potentials
                 rmin = 1e300
@@ -365,12 +380,13 @@ class Goals:
     """Distance functions of one task, evaluated on single states or batches.
 
     All methods accept an (n, 3) state or a (B, n, 3) batch of states (x, y in length
-    units, theta in radians).
+    units, theta in radians). ``region_dead_zone``: see :func:`goal_arrays` (changes the
+    cost only).
     """
 
-    def __init__(self, task: Task):
+    def __init__(self, task: Task, *, region_dead_zone: float = 0.0):
         self.task = task
-        self.arrays = goal_arrays(task)
+        self.arrays = goal_arrays(task, region_dead_zone=region_dead_zone)
         self.num_constrained = int(np.sum(self.arrays.block_group >= 0))
 
     def cost(self, states: np.ndarray) -> float | np.ndarray:
@@ -415,16 +431,25 @@ def balanced_task(task: Task) -> Task:
     return replace(task, goals=tuple(groups))
 
 
-class BalancedGoals(Goals):
-    """The planner's goals with ``region_capacity: balanced``: the cost and each block's status
-    and target are those of :func:`balanced_task` (what the search steers by: a block nearest
-    to a region already holding its share heads for another), while :meth:`num_at_goal` and
-    :meth:`is_terminal` are ``task``'s own (what counts as solved)."""
+class SearchGoals(Goals):
+    """What a planner's search steers by where it differs from ``task``'s own goals: with
+    ``balanced`` (``region_capacity: balanced``) the cost and each block's status and target
+    are those of :func:`balanced_task` (a block nearest to a region already holding its share
+    heads for another); with ``region_dead_zone`` the cost has that dead zone
+    (:func:`goal_arrays`). :meth:`num_at_goal` and :meth:`is_terminal` are ``task``'s own (what
+    counts as solved), and so is ``own``'s cost."""
 
-    def __init__(self, task: Task):
-        super().__init__(balanced_task(task))
+    def __init__(self, task: Task, *, balanced: bool = False, region_dead_zone: float = 0.0):
+        super().__init__(balanced_task(task) if balanced else task, region_dead_zone=region_dead_zone)
         self.own = Goals(task)
 
     def num_at_goal(self, states: np.ndarray) -> int | np.ndarray:
         """Number of constrained blocks within tolerance of a goal of the task's own goals."""
         return self.own.num_at_goal(states)
+
+
+class BalancedGoals(SearchGoals):
+    """:class:`SearchGoals` with ``balanced`` (the planner's goals with ``region_capacity: balanced``)."""
+
+    def __init__(self, task: Task):
+        super().__init__(task, balanced=True)

@@ -184,6 +184,13 @@ class PlannerParams:
     # region fills past its share while a block nearest to it has nowhere to go; TERMINAL is
     # still the problem's own goal, which every balanced TERMINAL meets; benchmarks/generality.md)
     region_capacity: str = "unlimited"
+    # regions that take any number of blocks (an unlimited goal of more than one block, e.g. a
+    # sorting region): a block within this fraction of the tolerance of its point adds nothing to
+    # the search's cost, so that greedy pushes stop packing the region towards its point (where
+    # its blocks wall in blocks of other classes) once they are well inside it; which blocks are
+    # at goal does not change (0: the paper's cost; in [0, 1); sort-300 seed 0 solved in 119 s
+    # with 0.5 against 270/300 at 600 s without, benchmarks/generality.md)
+    region_dead_zone: float = 0.0
     # for a robot that executes the plan: once planned, the plan's pushes are reordered to cut the
     # pusher's transit between them, a radian of fence turn counted as this many metres of transit
     # (0.35: the fit of the Drake arm's motion, benchmarks/push_cycle.md); only pushes that
@@ -235,6 +242,9 @@ def check_planner_value(key: str, value: Any) -> None:
     elif key in ("greedy_probability", "clear_probability"):
         if not (number and 0.0 <= value <= 1.0):
             raise ValueError(f"must be a number in [0, 1], got {excerpt(value)}")
+    elif key == "region_dead_zone":
+        if not (number and 0.0 <= value < 1.0):
+            raise ValueError(f"must be a number in [0, 1), got {excerpt(value)}")
     elif key in ("prepush_clearance", "shorten_time_s", "greedy_min_gain", "disturb_penalty",
                  "reorder_turn_cost_m_per_rad"):
         if not (number and value >= 0.0):

@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import ProblemError
-from ..goals import BalancedGoals
+from ..goals import SearchGoals
 from ..problem import PlannerParams, Task, check_planner_value
 from ..surrogate.base import PushEngine
 from ..surrogate.registry import make_engine
@@ -51,7 +51,8 @@ class PlanResult:
     """A plan and how it was found. Lengths in the problem's units, times in seconds.
 
     ``cost`` and ``objects_at_goal`` are the task's own for ``final_state``; the steps' and the
-    trace's costs are the search's (the same but with ``region_capacity: balanced``)."""
+    trace's costs are the search's (the same but with ``region_capacity: balanced`` or a
+    ``region_dead_zone``)."""
 
     algorithm: str
     engine: str
@@ -83,8 +84,8 @@ class Planner:
     (``egreedy``) on a push engine (``quasistatic`` surrogate, or ``box2d``).
 
     ``params`` overrides the problem's planner parameters; with ``region_capacity: balanced``
-    the engine's goals become :class:`~rearrange_drake.core.goals.BalancedGoals` (an engine
-    passed in included). ``pusher_bounds`` (xmin, xmax,
+    or a ``region_dead_zone`` the engine's goals become
+    :class:`~rearrange_drake.core.goals.SearchGoals` (an engine passed in included). ``pusher_bounds`` (xmin, xmax,
     ymin, ymax; default the workspace) is where the pusher may go, e.g. the part of a real
     table beyond the workspace that the arm reaches; ``block_margin`` (length units) shrinks
     the region pushed blocks must stay in (a margin against model error in a closed loop).
@@ -105,8 +106,10 @@ class Planner:
         self.params = params or task.problem.planner
         self.engine = (engine if isinstance(engine, PushEngine)
                        else make_engine(engine, task, block_region=self.params.block_region))
-        if self.params.region_capacity == "balanced":  # the search steers by balanced regions
-            self.engine.goals = BalancedGoals(task)
+        if self.params.region_capacity == "balanced" or self.params.region_dead_zone:
+            # the search steers by balanced regions, or a cost with a dead zone
+            self.engine.goals = SearchGoals(task, balanced=self.params.region_capacity == "balanced",
+                                            region_dead_zone=self.params.region_dead_zone)
         self.sampler = PushSampler(task.problem, velocity_set_name=self.params.velocity_set,
                                    clearance=self.params.prepush_clearance, obstacles=self.params.push_obstacles,
                                    offsets=self.params.push_offsets,
