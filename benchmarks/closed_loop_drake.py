@@ -34,10 +34,20 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import SimpleNamespace
 
+from rearrange_drake.core.errors import InputError
+
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "closed_loop_drake.jsonl"
 RUNS = HERE / "results" / "closed_loop_drake_runs"
 PAPER = {"sorting-32": "5/5", "word-icra": "3/5"}
+
+
+def _read_json(path) -> dict:
+    """A run log (or another JSON file): a one-line InputError naming it if it is not JSON."""
+    try:
+        return json.loads(Path(path).read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(str(path), "", f"not valid JSON ({exc})") from None
 
 
 def non_negative(text: str) -> float:
@@ -75,7 +85,7 @@ def done_keys(path: Path) -> set[tuple]:
 def resumable(log: Path) -> bool:
     """Whether ``log`` is the log of a stopped run that ``rearrange run --resume`` can go on with."""
     try:
-        d = json.loads(log.read_text())
+        d = _read_json(log)
     except (OSError, ValueError):
         return False
     return isinstance(d, dict) and d.get("mode") not in ("solved", "failed") and isinstance(d.get("resume_state"), dict)
@@ -96,7 +106,7 @@ def one_run(scenario: str, estimator: str, seed: int, extra: list[str]) -> dict:
            "wall_s": round(wall, 1), "summary": proc.stdout.strip().splitlines()[-1:] or [""],
            "stderr_tail": proc.stderr.strip().splitlines()[-3:]}
     if log.is_file():
-        d = json.loads(log.read_text())
+        d = _read_json(log)
         pushes = d.get("pushes", [])
         rec.update({k: d.get(k) for k in ("mode", "solved", "reason", "objects_at_goal", "num_objects", "pushes_sent",
                                           "pushes_done", "pushes_aborted", "replans", "repairs", "sim_time_s",
@@ -167,7 +177,7 @@ def cmd_render(args) -> int:
     from rearrange_drake.core.problem_file import load_problem
     from rearrange_drake.core.render import render_task
 
-    log = json.loads(Path(args.log).read_text())
+    log = _read_json(args.log)
     task = load_problem(log["problem_file"]).make_task(int(log["seed"]))
     if args.push is not None:
         p = next((p for p in log["pushes"] if p.get("index") == args.push), None)
@@ -203,7 +213,7 @@ def cmd_progress(args) -> int:
           "lost, not predicted |")
     print("|---|---|---|---|---|---|---|---|---|")
     for path in args.logs:
-        log = json.loads(Path(path).read_text())
+        log = _read_json(path)
         pushes = log.get("pushes", [])[:args.first] if args.first else log.get("pushes", [])
         prev, by, counted = 0, {}, 0
         for p in pushes:
@@ -259,7 +269,7 @@ def cmd_motion(args) -> int:
           "same axis: median (s) | quarter turn: median (s) | transit median (mm) |")
     print("|---|---|---|---|---|---|---|---|")
     for path in args.logs:
-        log = json.loads(Path(path).read_text())
+        log = _read_json(path)
         pushes = [p for p in log.get("pushes", []) if p.get("t_end_s") is not None]
         if args.first:
             pushes = pushes[:args.first]
@@ -299,7 +309,7 @@ def cmd_lengths(args) -> int:
     greedy pushes into those followed from a plan and those sent by a replan or a repair."""
     rows = []
     for path in args.logs:
-        for p in json.loads(Path(path).read_text()).get("pushes", []):
+        for p in _read_json(path).get("pushes", []):
             if (p.get("fault") or p.get("distance") is None or p.get("prediction_error_max_mm") is None
                     or not isinstance(p.get("lost"), list)):
                 continue
@@ -369,7 +379,7 @@ def cmd_losses(args) -> int:
 
     counts: dict = {}
     for path in args.logs:
-        log = json.loads(Path(path).read_text())
+        log = _read_json(path)
         task = load_problem(log["problem_file"]).make_task(int(log["seed"]))
         goals = Goals(task)
         for p in log["pushes"]:
@@ -427,7 +437,7 @@ def cmd_disturbances(args) -> int:
     alternatives = []  # (valid alternatives, of those disturbing no block at goal)
     rng = np.random.default_rng(0)
     for path in args.logs:
-        log = json.loads(Path(path).read_text())
+        log = _read_json(path)
         task = load_problem(log["problem_file"]).make_task(int(log["seed"]))
         goals = Goals(task)
         engine = make_engine("quasistatic", task, block_region="workspace")
@@ -573,7 +583,18 @@ def main(argv=None) -> int:
                         "problem units to either side (0: skip)")
     z.set_defaults(func=cmd_disturbances)
     args = ap.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except InputError as exc:  # a log not JSON, or its problem file (relative to the repository root) not found
+        hint = "" if Path(exc.source).exists() else " (run from the repository root)"
+        print(f"closed_loop_drake.py: {exc}{hint}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # output piped into e.g. head
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except (OSError, json.JSONDecodeError) as exc:  # a log or results file missing, or a results line not JSON
+        print(f"closed_loop_drake.py: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
