@@ -188,8 +188,9 @@ class PlannerParams:
     # sorting region): a block within this fraction of the tolerance of its point adds nothing to
     # the search's cost, so that greedy pushes stop packing the region towards its point (where
     # its blocks wall in blocks of other classes) once they are well inside it; which blocks are
-    # at goal does not change (0: the paper's cost; in [0, 1); sort-300 seed 0 solved in 119 s
-    # with 0.5 against 270/300 at 600 s without, benchmarks/generality.md)
+    # at goal does not change (0: the paper's cost; in [0, 1); sort-300 solved 10/10 with 0.5,
+    # median 76 s, where seed 0 ended at 270/300 after 600 s without; smaller regions lost a
+    # seed with it, so it is off by default: benchmarks/generality.md)
     region_dead_zone: float = 0.0
     # for a robot that executes the plan: once planned, the plan's pushes are reordered to cut the
     # pusher's transit between them, a radian of fence turn counted as this many metres of transit

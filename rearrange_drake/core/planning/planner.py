@@ -85,8 +85,8 @@ class Planner:
 
     ``params`` overrides the problem's planner parameters; with ``region_capacity: balanced``
     or a ``region_dead_zone`` the engine's goals become
-    :class:`~rearrange_drake.core.goals.SearchGoals` (an engine passed in included). ``pusher_bounds`` (xmin, xmax,
-    ymin, ymax; default the workspace) is where the pusher may go, e.g. the part of a real
+    :class:`~rearrange_drake.core.goals.SearchGoals` (an engine passed in included).
+    ``pusher_bounds`` (xmin, xmax, ymin, ymax; default the workspace) is where the pusher may go, e.g. the part of a real
     table beyond the workspace that the arm reaches; ``block_margin`` (length units) shrinks
     the region pushed blocks must stay in (a margin against model error in a closed loop).
     ``clock``: what time limits count (default ``time.perf_counter``, wall seconds;
