@@ -34,6 +34,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import SimpleNamespace
 
+from rearrange_drake.commands.options import non_negative_number
 from rearrange_drake.core.errors import InputError
 
 HERE = Path(__file__).resolve().parent
@@ -48,17 +49,6 @@ def _read_json(path) -> dict:
         return json.loads(Path(path).read_text())
     except json.JSONDecodeError as exc:
         raise InputError(str(path), "", f"not valid JSON ({exc})") from None
-
-
-def non_negative(text: str) -> float:
-    """An argparse type: a finite number >= 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
-    if not (v >= 0.0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return v
 
 
 def seeds(text: str) -> list[int]:
@@ -85,8 +75,8 @@ def done_keys(path: Path) -> set[tuple]:
 def resumable(log: Path) -> bool:
     """Whether ``log`` is the log of a stopped run that ``rearrange run --resume`` can go on with."""
     try:
-        d = _read_json(log)
-    except (OSError, ValueError):
+        d = json.loads(log.read_text())
+    except (OSError, ValueError):  # missing or not JSON: not a log to resume
         return False
     return isinstance(d, dict) and d.get("mode") not in ("solved", "failed") and isinstance(d.get("resume_state"), dict)
 
@@ -578,7 +568,7 @@ def main(argv=None) -> int:
     z.add_argument("--alternatives", type=int, default=0, metavar="K",
                    help="also sample K random pushes from each push's state: in how many states does one disturb "
                         "no block at goal (0: skip)")
-    z.add_argument("--margin", type=non_negative, default=0.0, metavar="M",
+    z.add_argument("--margin", type=non_negative_number("problem units"), default=0.0, metavar="M",
                    help="also count, for greedy pushes, the blocks at goal each disturbs with its start shifted M "
                         "problem units to either side (0: skip)")
     z.set_defaults(func=cmd_disturbances)

@@ -9,27 +9,24 @@ import math
 import numpy as np
 import pytest
 
+from conftest import make_problem
 from rearrange_drake.core.errors import ProblemError
 from rearrange_drake.core.goals import Goals, SearchGoals, goal_arrays
 from rearrange_drake.core.planning.planner import Planner
-from rearrange_drake.core.problem_file import load_problem, parse_problem
+from rearrange_drake.core.problem_file import load_problem
 
 
 def _region(poses, **planner):
     """Blocks 0..n-2 in one region around (-10, 0) (tolerance 6, any number), block n-1 alone
     to the point (0, 14) (tolerance 0.5)."""
     n = len(poses)
-    return parse_problem({
-        "name": "region", "units": {"length": "unit", "meters_per_unit": 0.00635, "angle": "deg"},
-        "workspace": {"size": [40, 40], "out_of_bounds": 2}, "pusher": {"shape": "fence", "length": 3, "thickness": 0.5},
-        "blocks": {"size": [4, 4], "classes": [{"name": "grey", "count": n}]},
-        "initial": {"poses": poses},
-        "goals": [{"blocks": {"ids": [n - 1]}, "type": "euclidean", "points": [[0, 14, 0]], "weights": [1, 1, 0],
-                   "tolerance": 0.5},
-                  {"blocks": {"ids": list(range(n - 1))}, "type": "euclidean", "points": [[-10, 0, 0]],
-                   "weights": [1, 1, 0], "tolerance": 6}],
-        "planner": {"time_limit_s": 20, **planner},
-    })
+    return make_problem(
+        [{"name": "grey", "count": n}],
+        [{"blocks": {"ids": [n - 1]}, "type": "euclidean", "points": [[0, 14, 0]], "weights": [1, 1, 0],
+          "tolerance": 0.5},
+         {"blocks": {"ids": list(range(n - 1))}, "type": "euclidean", "points": [[-10, 0, 0]],
+          "weights": [1, 1, 0], "tolerance": 6}],
+        initial={"poses": poses}, planner={"time_limit_s": 20, **planner})
 
 
 # block 0 2.5 from the region's point, block 1 4.5, block 2 9 (outside); block 3 1 from its point
