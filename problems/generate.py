@@ -66,9 +66,10 @@ def library_files() -> dict[str, tuple[dict, str]]:
         "(paper VI-C Word-IcRa, real scale in mm, pf 0.20)"))
     word["planner"]["greedy_candidates"] = 4
     word["planner"]["greedy_min_gain"] = 1.0
-    # the words' kicks (WORD_PLANNER) were measured on the suite's words, not on Word-IcRa, whose
-    # planar plans and closed-loop runs are measured without them (plan_length.md, closed_loop.md)
-    del word["planner"]["kick_after_steps"], word["planner"]["kick_move"]
+    # the words' kicks and detours (WORD_PLANNER) were measured on the suite's words, not on
+    # Word-IcRa, whose planar plans and closed-loop runs are measured without them
+    # (plan_length.md, closed_loop.md, generality.md)
+    del word["planner"]["kick_after_steps"], word["planner"]["kick_move"], word["planner"]["detours"]
     out["word-icra.yaml"] = (word, WORD_HEADER)
     return out
 

@@ -119,7 +119,8 @@ def test_mixed_kicks_alternate_extraction_and_random_kicks(monkeypatch):
 
 def test_mixed_kicks_solve_word_robot_seed_2_where_the_papers_ils_stalls():
     """word-robot seed 2 (the suite's word files set mixed kicks after 2000 steps): solved within
-    30,000 policy steps with them (29,426 in the benchmark), not without (39/43 at 60,000)."""
+    30,000 policy steps with them (29,426 in the benchmark), not without (39/43 at 60,000); both
+    without the detours the files also set (with them the seed solves either way)."""
     from rearrange_drake.core.problem_file import load_problem
 
     problem = load_problem(str(SUITE / "word-robot.yaml"))
@@ -127,7 +128,7 @@ def test_mixed_kicks_solve_word_robot_seed_2_where_the_papers_ils_stalls():
     task = problem.make_task(2)
     outcomes = {}
     for kick_after_steps in (0, 2000):
-        params = replace(problem.planner, kick_after_steps=kick_after_steps, shorten_time_s=0.0)
+        params = replace(problem.planner, kick_after_steps=kick_after_steps, shorten_time_s=0.0, detours=False)
         outcomes[kick_after_steps] = Planner(task, params=params).plan(seed=2, time_limit_s=600,
                                                                        max_iterations=30000)
     assert outcomes[2000].solved

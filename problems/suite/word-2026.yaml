@@ -107,3 +107,4 @@ planner:
   time_limit_s: 120
   kick_after_steps: 2000
   kick_move: mixed
+  detours: true

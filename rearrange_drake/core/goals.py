@@ -23,6 +23,10 @@ point, so that greedy pushes stop packing a region's blocks towards its point (w
 in blocks of other classes) once they are well inside it. Which blocks are at goal does not
 change.
 
+A search may also measure a block's distance to a letter's slot around the other letters
+(``detours``, not in the paper; :mod:`~rearrange_drake.core.detours`): the straight distance
+plus a precomputed excess, zero wherever nothing is in the way.
+
 Compiled kernels take a :class:`GoalArrays` tuple so that the surrogate can evaluate
 the cost inside its rollout loop.
 """
@@ -36,6 +40,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numba import njit
 
+from .detours import DETOUR_COARSE, DetourFields, detour_fields, no_detours
 from .geometry import wrap_angle_kernel
 
 if TYPE_CHECKING:
@@ -57,12 +62,17 @@ class GoalArrays(NamedTuple):
     period: np.ndarray  # (n,) symmetry period of each block [rad]
     block_group: np.ndarray  # (n,) group of each block, -1 if unconstrained
     dead_zone: np.ndarray  # (G,) weighted distance to its slot within which a block adds no cost
+    detour_slot: np.ndarray  # (S,) int64 index of each slot's detour field, -1: the straight distance
+    detour_fields: np.ndarray  # (ny, nx, F) excess path length on a grid (core.detours)
+    detour_grid: np.ndarray  # (3,) x0, y0, cell of the fields' grid
+    detour_zero: np.ndarray  # (cy, cx, F) bool: every node of the coarse cell (and its far edges) is 0
 
 
-def goal_arrays(task: Task, *, region_dead_zone: float = 0.0) -> GoalArrays:
+def goal_arrays(task: Task, *, region_dead_zone: float = 0.0, detours: DetourFields | None = None) -> GoalArrays:
     """Flatten a task's goal groups. ``region_dead_zone`` (a fraction of the tolerance, in
     [0, 1)): the dead zone of every unlimited group of more than one block (the module
-    docstring); other groups have none."""
+    docstring); other groups have none. ``detours``: the slots' detour fields
+    (:mod:`~rearrange_drake.core.detours`; None: straight distances)."""
     if not 0.0 <= region_dead_zone < 1.0:
         raise ValueError(f"region_dead_zone must be in [0, 1), got {region_dead_zone!r}")
     n = task.problem.num_blocks
@@ -74,6 +84,10 @@ def goal_arrays(task: Task, *, region_dead_zone: float = 0.0) -> GoalArrays:
         slots.extend(np.asarray(g.slots, dtype=np.float64).reshape(-1, 3))
         sptr.append(len(slots))
         block_group[list(g.block_ids)] = gi
+    if detours is None:
+        detours = no_detours(len(slots))
+    elif len(detours.slot_field) != len(slots):
+        raise ValueError(f"detour fields for {len(detours.slot_field)} slots, the goals have {len(slots)}")
     period = np.array([2 * math.pi / b.symmetry for b in task.problem.blocks])
     return GoalArrays(
         members=np.asarray(members, dtype=np.int64),
@@ -87,6 +101,10 @@ def goal_arrays(task: Task, *, region_dead_zone: float = 0.0) -> GoalArrays:
         block_group=block_group,
         dead_zone=np.array([region_dead_zone * g.tolerance if g.unlimited and len(g.block_ids) > 1 else 0.0
                             for g in task.goals], dtype=np.float64),
+        detour_slot=detours.slot_field,
+        detour_fields=detours.fields,
+        detour_grid=detours.grid,
+        detour_zero=detours.zero,
     )
 
 
@@ -99,6 +117,43 @@ def pose_distance(x, y, th, gx, gy, gth, w0, w1, w2, period):
     dy = y - gy
     dt = wrap_angle_kernel(th - gth, period)
     return math.sqrt(w0 * dx * dx + w1 * dy * dy + w2 * dt * dt)
+
+
+@njit(cache=True, inline="always")
+def _excess(ga, f, x, y):
+    """Bilinear read of detour field ``f`` at (x, y), clamped to the grid; 0 without reading
+    the field where its coarse mask says every node around is 0. (Scalar indexing only: no
+    array views, whose reference counting would cost more than the read.)"""
+    ny = ga.detour_fields.shape[0]
+    nx = ga.detour_fields.shape[1]
+    u = min(max((x - ga.detour_grid[0]) / ga.detour_grid[2], 0.0), nx - 1.000001)
+    v = min(max((y - ga.detour_grid[1]) / ga.detour_grid[2], 0.0), ny - 1.000001)
+    i = int(u)
+    j = int(v)
+    if ga.detour_zero[j // DETOUR_COARSE, i // DETOUR_COARSE, f]:
+        return 0.0
+    a = u - i
+    b = v - j
+    return ((1.0 - a) * (1.0 - b) * ga.detour_fields[j, i, f] + a * (1.0 - b) * ga.detour_fields[j, i + 1, f]
+            + (1.0 - a) * b * ga.detour_fields[j + 1, i, f] + a * b * ga.detour_fields[j + 1, i + 1, f])
+
+
+@njit(cache=True, inline="always")
+def slot_distance(ga, k, x, y, th, w0, w1, w2, period):
+    """:func:`pose_distance` of a pose to slot ``k`` of ``ga``, around other letters where the
+    slot has a detour field and something is in the way (the straight distance plus the field's
+    excess, weighted by the mean of the position weights; :mod:`~rearrange_drake.core.detours`);
+    exactly :func:`pose_distance` elsewhere."""
+    f = ga.detour_slot[k]
+    if f >= 0:
+        e = _excess(ga, f, x, y)
+        if e > 0.0:
+            dx = x - ga.slots[k, 0]
+            dy = y - ga.slots[k, 1]
+            dt = wrap_angle_kernel(th - ga.slots[k, 2], period)
+            p = math.sqrt(w0 * dx * dx + w1 * dy * dy) + math.sqrt(0.5 * (w0 + w1)) * e
+            return math.sqrt(p * p + w2 * dt * dt)
+    return pose_distance(x, y, th, ga.slots[k, 0], ga.slots[k, 1], ga.slots[k, 2], w0, w1, w2, period)
 
 
 @njit(cache=True)
@@ -176,8 +231,7 @@ def _distance_matrix(state, ga, g):
     for a in range(m1 - m0):
         b = ga.members[m0 + a]
         for k in range(s1 - s0):
-            s = ga.slots[s0 + k]
-            d[a, k] = pose_distance(state[b, 0], state[b, 1], state[b, 2], s[0], s[1], s[2],
+            d[a, k] = slot_distance(ga, s0 + k, state[b, 0], state[b, 1], state[b, 2],
                                     w[0], w[1], w[2], ga.period[b])
     return d
 
@@ -265,8 +319,7 @@ def tracker_update(state, ga, moved, bval, u, v, assign, gcost):
             if ga.unlimited[g]:
                 best = 1e300
                 for k in range(s0, s1):
-                    dk = pose_distance(x, y, th, ga.slots[k, 0], ga.slots[k, 1], ga.slots[k, 2],
-                                       w[0], w[1], w[2], per)
+                    dk = slot_distance(ga, k, x, y, th, w[0], w[1], w[2], per)
                     if dk < best:
                         best = dk
                 bval[b] = max(0.0, best - ga.dead_zone[g])
@@ -275,8 +328,7 @@ def tracker_update(state, ga, moved, bval, u, v, assign, gcost):
                 rmin = 1e300
                 for k in range(s1 - s0):
                     sk = s0 + k
-                    dk = pose_distance(x, y, th, ga.slots[sk, 0], ga.slots[sk, 1], ga.slots[sk, 2],
-                                       w[0], w[1], w[2], per)
+                    dk = slot_distance(ga, sk, x, y, th, w[0], w[1], w[2], per)
                     r = dk - v[s0 + g + 1 + k]
                     if r < rmin:
                         rmin = r
@@ -381,12 +433,18 @@ class Goals:
 
     All methods accept an (n, 3) state or a (B, n, 3) batch of states (x, y in length
     units, theta in radians). ``region_dead_zone``: see :func:`goal_arrays` (changes the
-    cost only).
+    cost only). ``detour_shapes``: the task's letter-like goals
+    (:func:`~rearrange_drake.core.planning.shapes.goal_shapes`) whose slots' distances go
+    around each other (:func:`~rearrange_drake.core.detours.detour_fields`; None: straight).
     """
 
-    def __init__(self, task: Task, *, region_dead_zone: float = 0.0):
+    def __init__(self, task: Task, *, region_dead_zone: float = 0.0, detour_shapes=None):
         self.task = task
-        self.arrays = goal_arrays(task, region_dead_zone=region_dead_zone)
+        detours = None
+        if detour_shapes is not None:
+            num_slots = sum(len(np.asarray(g.slots).reshape(-1, 3)) for g in task.goals)
+            detours = detour_fields(task, detour_shapes, num_slots)
+        self.arrays = goal_arrays(task, region_dead_zone=region_dead_zone, detours=detours)
         self.num_constrained = int(np.sum(self.arrays.block_group >= 0))
 
     def cost(self, states: np.ndarray) -> float | np.ndarray:
@@ -415,6 +473,40 @@ class Goals:
         """TERMINAL: every constrained block at goal at once."""
         return self.num_at_goal(states) == self.num_constrained
 
+    def heading(self, block: int, pose: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Where a greedy push of ``block`` at ``pose`` should head for its ``target`` slot
+        (from :meth:`status`): the target itself, or with a detour field in the way a point
+        down the detour's slope (the direction in which its distance falls fastest), as far
+        away as the target."""
+        ga = self.arrays
+        if not ga.detour_fields.shape[2]:
+            return target
+        g = int(ga.block_group[block])
+        if g < 0:
+            return target
+        s0, s1 = int(ga.slot_ptr[g]), int(ga.slot_ptr[g + 1])
+        k = s0 + int(np.argmin(np.hypot(ga.slots[s0:s1, 0] - target[0], ga.slots[s0:s1, 1] - target[1])))
+        f = int(ga.detour_slot[k])
+        if f < 0:
+            return target
+        x, y = float(pose[0]), float(pose[1])
+        h = 0.5 * float(ga.detour_grid[2])
+        if max(_excess(ga, f, x + dx, y + dy) for dx in (-h, h) for dy in (-h, h)) <= 0.0:
+            return target
+
+        def dist(px, py):
+            return math.hypot(px - ga.slots[k, 0], py - ga.slots[k, 1]) + _excess(ga, f, px, py)
+
+        gx = (dist(x + h, y) - dist(x - h, y)) / (2 * h)
+        gy = (dist(x, y + h) - dist(x, y - h)) / (2 * h)
+        norm = math.hypot(gx, gy)
+        if norm < 1e-12:
+            return target
+        reach = math.hypot(target[0] - x, target[1] - y)
+        out = np.array(target, dtype=np.float64)
+        out[0], out[1] = x - gx / norm * reach, y - gy / norm * reach
+        return out
+
 
 def balanced_task(task: Task) -> Task:
     """``task`` with every goal group whose several slots each take any number of blocks
@@ -437,10 +529,12 @@ class SearchGoals(Goals):
     are those of :func:`balanced_task` (a block nearest to a region already holding its share
     heads for another); with ``region_dead_zone`` the cost has that dead zone
     (:func:`goal_arrays`). :meth:`num_at_goal` and :meth:`is_terminal` are ``task``'s own (what
-    counts as solved), and so is ``own``'s cost."""
+    counts as solved), and so is ``own``'s cost. ``detour_shapes``: the search's distances go
+    around those letters (:class:`Goals`)."""
 
-    def __init__(self, task: Task, *, balanced: bool = False, region_dead_zone: float = 0.0):
-        super().__init__(balanced_task(task) if balanced else task, region_dead_zone=region_dead_zone)
+    def __init__(self, task: Task, *, balanced: bool = False, region_dead_zone: float = 0.0, detour_shapes=None):
+        super().__init__(balanced_task(task) if balanced else task, region_dead_zone=region_dead_zone,
+                         detour_shapes=detour_shapes)
         self.own = Goals(task)
 
     def num_at_goal(self, states: np.ndarray) -> int | np.ndarray:

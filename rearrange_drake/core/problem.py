@@ -192,6 +192,11 @@ class PlannerParams:
     # median 76 s, where seed 0 ended at 270/300 after 600 s without; smaller regions lost a
     # seed with it, so it is off by default: benchmarks/generality.md)
     region_dead_zone: float = 0.0
+    # words: the search's distance of a block to a letter's slot goes around the other letters
+    # (a path that keeps clear of their footprints; core.detours), so that greedy pushes do
+    # not carry blocks through a letter on the way to theirs (false: the paper's straight
+    # distance; no effect on problems with fewer than two letter-like goals)
+    detours: bool = False
     # for a robot that executes the plan: once planned, the plan's pushes are reordered to cut the
     # pusher's transit between them, a radian of fence turn counted as this many metres of transit
     # (0.35: the fit of the Drake arm's motion, benchmarks/push_cycle.md); only pushes that
@@ -209,7 +214,7 @@ PUSH_OFFSETS = ("full", "centre")
 REGION_CAPACITIES = ("unlimited", "balanced")
 KICK_MOVES = ("random", "extract", "mixed")
 """The values of :attr:`PlannerParams.kick_move`."""
-BOOL_PLANNER_FIELDS = ("clear_shapes", "clear_holes")
+BOOL_PLANNER_FIELDS = ("clear_shapes", "clear_holes", "detours")
 """The :class:`PlannerParams` fields that are true or false."""
 MAX_GREEDY_CANDIDATES = 256
 

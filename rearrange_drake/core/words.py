@@ -39,7 +39,10 @@ WORD_PLANNER = {"velocity_set": "nesw", "greedy_distance": 100.0, "random_distan
                 # not the paper's: after 2000 policy steps without progress, kick, alternately by
                 # pushing a stuck block out of its letter and by a more random local search
                 # (the suite's words, 13/30 -> 24/30 at 120 s; benchmarks/generality.md)
-                "kick_after_steps": 2000, "kick_move": "mixed"}
+                "kick_after_steps": 2000, "kick_move": "mixed",
+                # not the paper's: distances to a letter's slots go around the other letters, so
+                # greedy pushes do not carry blocks into them (benchmarks/generality.md)
+                "detours": True}
 
 
 

@@ -94,6 +94,9 @@ class PushSampler:
         self.holes = bool(holes)
         self.free = np.zeros(len(self.sizes), dtype=bool) if free is None else np.asarray(free, dtype=bool)
         self.radius = 0.5 * np.hypot(self.sizes[:, 0], self.sizes[:, 1])  # half diagonal of each block
+        # (block, pose, target) -> where a greedy push of the block should head (None: its target);
+        # the planner sets Goals.heading when the search's distances take detours
+        self.heading = None
 
     def sample(self, state: np.ndarray, at_goal: np.ndarray, target: np.ndarray,
                rng: np.random.Generator, *, greedy: bool, greedy_distance: float,
@@ -122,7 +125,8 @@ class PushSampler:
             if i in away:  # a block in the way: pushed out of it, across the mover's path
                 v = self._direction(state[i], state[i] + np.r_[away[i], 0.0], rng, True)
             else:
-                v = self._direction(state[i], target[i], rng, greedy)
+                goal = target[i] if not greedy or self.heading is None else self.heading(i, state[i], target[i])
+                v = self._direction(state[i], goal, rng, greedy)
             start = self._prepush(state, i, v, rng)
             if start is not None:
                 return Push((start[0], start[1], math.atan2(v[1], v[0])), (float(v[0]), float(v[1])),

@@ -83,9 +83,10 @@ class Planner:
     """Plans pushes for one task with ILS (``ils``) or the plain epsilon-greedy policy
     (``egreedy``) on a push engine (``quasistatic`` surrogate, or ``box2d``).
 
-    ``params`` overrides the problem's planner parameters; with ``region_capacity: balanced``
-    or a ``region_dead_zone`` the engine's goals become
-    :class:`~rearrange_drake.core.goals.SearchGoals` (an engine passed in included).
+    ``params`` overrides the problem's planner parameters; with ``region_capacity: balanced``,
+    a ``region_dead_zone`` or ``detours`` the engine's goals become
+    :class:`~rearrange_drake.core.goals.SearchGoals` (an engine passed in included), and with
+    ``detours`` greedy pushes head along the detour (``PushSampler.heading``).
     ``pusher_bounds`` (xmin, xmax, ymin, ymax; default the workspace) is where the pusher may go, e.g. the part of a real
     table beyond the workspace that the arm reaches; ``block_margin`` (length units) shrinks
     the region pushed blocks must stay in (a margin against model error in a closed loop).
@@ -106,16 +107,20 @@ class Planner:
         self.params = params or task.problem.planner
         self.engine = (engine if isinstance(engine, PushEngine)
                        else make_engine(engine, task, block_region=self.params.block_region))
-        if self.params.region_capacity == "balanced" or self.params.region_dead_zone:
-            # the search steers by balanced regions, or a cost with a dead zone
+        shapes = goal_shapes(task) if (self.params.clear_shapes or self.params.detours) else None
+        if self.params.region_capacity == "balanced" or self.params.region_dead_zone or self.params.detours:
+            # the search steers by balanced regions, a cost with a dead zone, or around letters
             self.engine.goals = SearchGoals(task, balanced=self.params.region_capacity == "balanced",
-                                            region_dead_zone=self.params.region_dead_zone)
+                                            region_dead_zone=self.params.region_dead_zone,
+                                            detour_shapes=shapes if self.params.detours else None)
         self.sampler = PushSampler(task.problem, velocity_set_name=self.params.velocity_set,
                                    clearance=self.params.prepush_clearance, obstacles=self.params.push_obstacles,
                                    offsets=self.params.push_offsets,
                                    free=self.engine.goals.arrays.block_group < 0,
-                                   shapes=goal_shapes(task) if self.params.clear_shapes else None,
+                                   shapes=shapes if self.params.clear_shapes else None,
                                    holes=self.params.clear_holes)
+        if self.params.detours:
+            self.sampler.heading = self.engine.goals.heading
         if pusher_bounds is not None or block_margin:
             set_regions(self.engine, self.sampler, pusher_bounds=pusher_bounds, block_margin=block_margin)
         check_substeps(task, self.params, self.engine)
