@@ -101,7 +101,7 @@ def test_fewer_than_two_letters_have_no_detours():
                      [{"blocks": {"class": "a"}, "type": "assignment", "points": [[0, y, 0] for y in (-4, 0, 4)],
                        "weights": [1, 1, 5], "tolerance": 0.5}])
     task = p.make_task(0)
-    assert not detour_fields(task, goal_shapes(task), 3).active
+    assert not detour_fields(task, goal_shapes(task)).active
 
 
 def test_a_planner_with_detours_steers_by_them_and_solves_the_own_goals():

@@ -101,30 +101,32 @@ def _segment_hits(px, py, qx, qy, box) -> np.ndarray:
     return t0 < t1
 
 
-def detour_fields(task, shapes, num_slots: int, *, penalty: float = DETOUR_PENALTY) -> DetourFields:
-    """The detour fields of ``task``'s shape goals (``shapes``, from ``goal_shapes``), for goal
-    arrays of ``num_slots`` slots. Slots of other goals, and every slot when there are fewer
-    than two shapes, keep the straight distance."""
-    slot_field = -np.ones(num_slots, dtype=np.int64)
+def detour_fields(task, shapes, *, penalty: float = DETOUR_PENALTY) -> DetourFields:
+    """The detour fields of ``task``'s shape goals (``shapes``, from ``goal_shapes``), for its
+    goal arrays (slots goal by goal). Slots of other goals, and every slot when there are fewer
+    than two shapes, keep the straight distance. Raises ProblemError (``planner.detours``) for
+    more than :data:`MAX_DETOUR_SLOTS` slots of shape goals."""
+    counts = [len(np.asarray(g.slots).reshape(-1, 3)) for g in task.goals]
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(int)
     if len(shapes) < 2:
-        return no_detours(num_slots)
-    sizes = task.problem.block_sizes
-    member_sets = [set(np.flatnonzero(s.members).tolist()) for s in shapes]
-    num_fields = sum(len(np.asarray(g.slots).reshape(-1, 3)) for g in task.goals
-                     if set(int(b) for b in g.block_ids) in member_sets)
+        return no_detours(int(offsets[-1]))
+    num_fields = sum(counts[s.goal] for s in shapes)
     if num_fields > MAX_DETOUR_SLOTS:
         raise ProblemError(task.problem.source, "planner.detours",
                            f"{num_fields} slots of letter-like goals, detours take at most {MAX_DETOUR_SLOTS} "
                            f"(set detours: false)")
+    sizes = task.problem.block_sizes
     xmin, xmax, ymin, ymax = task.problem.workspace.bounds
+
+    def nodes(c):
+        return int(np.ceil((xmax - xmin) / c)) + 1, int(np.ceil((ymax - ymin) / c)) + 1
+
     cell = float(np.min(sizes)) / CELLS_PER_BLOCK
-    max_nodes = min(MAX_NODES, MAX_FIELD_BYTES // (8 * max(1, num_fields)))
-    while (int((xmax - xmin) / cell) + 1) * (int((ymax - ymin) / cell) + 1) > max_nodes:
+    max_nodes = min(MAX_NODES, MAX_FIELD_BYTES // (8 * num_fields))
+    while nodes(cell)[0] * nodes(cell)[1] > max_nodes:
         cell *= 1.25
-    nx, ny = int(np.ceil((xmax - xmin) / cell)) + 1, int(np.ceil((ymax - ymin) / cell)) + 1
-    gx = xmin + cell * np.arange(nx)
-    gy = ymin + cell * np.arange(ny)
-    X, Y = np.meshgrid(gx, gy)  # (ny, nx)
+    nx, ny = nodes(cell)
+    X, Y = np.meshgrid(xmin + cell * np.arange(nx), ymin + cell * np.arange(ny))  # (ny, nx)
     px, py = X.ravel(), Y.ravel()
     n = px.size
     # lattice edges (both directions are added below)
@@ -138,29 +140,20 @@ def detour_fields(task, shapes, num_slots: int, *, penalty: float = DETOUR_PENAL
         dst.append(b)
         length.append(np.full(a.size, cell * float(np.hypot(sx, sy))))
     src, dst, length = np.concatenate(src), np.concatenate(dst), np.concatenate(length)
-    # slots in goal-array order: goal by goal
-    by_goal = {}
-    k0 = 0
-    for g in task.goals:
-        by_goal[id(g)] = k0
-        k0 += len(np.asarray(g.slots).reshape(-1, 3))
+    slot_field = -np.ones(int(offsets[-1]), dtype=np.int64)
     fields = []
-    for gi, g in enumerate(task.goals):
-        ids = set(int(b) for b in g.block_ids)
-        own = [s for s in shapes if set(np.flatnonzero(s.members).tolist()) == ids]
-        if not own:
-            continue
-        grow = 0.5 * float(np.max(sizes[list(ids)]))
+    for own in shapes:
+        g = task.goals[own.goal]
+        grow = 0.5 * float(np.max(sizes[list(g.block_ids)]))
         boxes = [(s.box[0] - grow, s.box[1] + grow, s.box[2] - grow, s.box[3] + grow)
-                 for s in shapes if s is not own[0]]
+                 for s in shapes if s is not own]
         inside = np.zeros(n, dtype=bool)
         for x0, x1, y0, y1 in boxes:
             inside |= (px > x0) & (px < x1) & (py > y0) & (py < y1)
         factor = np.where(inside, penalty, 1.0)
         w = length * 0.5 * (factor[src] + factor[dst])
         lattice = (np.concatenate([src, dst]), np.concatenate([dst, src]), np.concatenate([w, w]))
-        slots = np.asarray(g.slots, dtype=np.float64).reshape(-1, 3)
-        for k, (sx, sy, _) in enumerate(slots):
+        for k, (sx, sy, _) in enumerate(np.asarray(g.slots, dtype=np.float64).reshape(-1, 3)):
             straight = np.hypot(px - sx, py - sy)
             blocked = inside.copy()
             for box in boxes:
@@ -175,10 +168,10 @@ def detour_fields(task, shapes, num_slots: int, *, penalty: float = DETOUR_PENAL
             d = dijkstra(graph, directed=True, indices=n)[:n]
             excess = np.where(np.isfinite(d), np.maximum(d - straight, 0.0), 0.0)
             excess[seen] = 0.0
-            slot_field[by_goal[id(g)] + k] = len(fields)
+            slot_field[offsets[own.goal] + k] = len(fields)
             fields.append(excess.reshape(ny, nx))
     if not fields:
-        return no_detours(num_slots)
+        return no_detours(len(slot_field))
     stacked = np.stack(fields)
     return DetourFields(slot_field, np.ascontiguousarray(stacked.transpose(1, 2, 0)), np.array([xmin, ymin, cell]),
                         np.ascontiguousarray(_zero_mask(stacked).transpose(1, 2, 0)))

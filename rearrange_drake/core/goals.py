@@ -440,10 +440,7 @@ class Goals:
 
     def __init__(self, task: Task, *, region_dead_zone: float = 0.0, detour_shapes=None):
         self.task = task
-        detours = None
-        if detour_shapes is not None:
-            num_slots = sum(len(np.asarray(g.slots).reshape(-1, 3)) for g in task.goals)
-            detours = detour_fields(task, detour_shapes, num_slots)
+        detours = None if detour_shapes is None else detour_fields(task, detour_shapes)
         self.arrays = goal_arrays(task, region_dead_zone=region_dead_zone, detours=detours)
         self.num_constrained = int(np.sum(self.arrays.block_group >= 0))
 

@@ -66,12 +66,16 @@ class PushSampler:
     move the intruders (towards their own goals) first, so that a letter does not close around
     them (unless nothing else is left to push). With ``holes`` a shape's own block in one of its
     holes counts as an intruder too (:func:`~rearrange_drake.core.planning.shapes.intrusions`).
+
+    ``heading`` (block, pose, target) -> point: where a greedy push of a block should head
+    instead of straight at its target (None: the target), e.g.
+    :meth:`~rearrange_drake.core.goals.Goals.heading` when the search's distances take detours.
     """
 
     def __init__(self, problem: Problem, *, velocity_set_name: str | None = None,
                  clearance: float | None = None, max_tries: int = 20, obstacles: str = "none",
                  free: np.ndarray | None = None, shapes: list | None = None, offsets: str = "full",
-                 holes: bool = False):
+                 holes: bool = False, heading=None):
         self.problem = problem
         self.velocities = velocity_set(velocity_set_name or problem.planner.velocity_set)
         self.sizes = problem.block_sizes
@@ -94,9 +98,7 @@ class PushSampler:
         self.holes = bool(holes)
         self.free = np.zeros(len(self.sizes), dtype=bool) if free is None else np.asarray(free, dtype=bool)
         self.radius = 0.5 * np.hypot(self.sizes[:, 0], self.sizes[:, 1])  # half diagonal of each block
-        # (block, pose, target) -> where a greedy push of the block should head (None: its target);
-        # the planner sets Goals.heading when the search's distances take detours
-        self.heading = None
+        self.heading = heading
 
     def sample(self, state: np.ndarray, at_goal: np.ndarray, target: np.ndarray,
                rng: np.random.Generator, *, greedy: bool, greedy_distance: float,

@@ -118,9 +118,8 @@ class Planner:
                                    offsets=self.params.push_offsets,
                                    free=self.engine.goals.arrays.block_group < 0,
                                    shapes=shapes if self.params.clear_shapes else None,
-                                   holes=self.params.clear_holes)
-        if self.params.detours:
-            self.sampler.heading = self.engine.goals.heading
+                                   holes=self.params.clear_holes,
+                                   heading=self.engine.goals.heading if self.params.detours else None)
         if pusher_bounds is not None or block_margin:
             set_regions(self.engine, self.sampler, pusher_bounds=pusher_bounds, block_margin=block_margin)
         check_substeps(task, self.params, self.engine)

@@ -34,6 +34,7 @@ class Shape:
     box: tuple[float, float, float, float]
     holes: np.ndarray  # (k, 2) centres of the grid cells in the box that are no slot; (0, 2) off the grid
     half_cell: float  # half the grid's pitch (length units)
+    goal: int  # index of the goal in the task's goals
 
 
 def _holes(slots: np.ndarray, pitch: float) -> np.ndarray:
@@ -55,7 +56,7 @@ def goal_shapes(task: Task) -> list[Shape]:
     n = task.problem.num_blocks
     sizes = task.problem.block_sizes
     out = []
-    for g in task.goals:
+    for gi, g in enumerate(task.goals):
         if g.kind != "assignment" or g.unlimited or len(g.slots) < MIN_SLOTS or len(g.block_ids) >= n:
             continue
         ids = np.asarray(g.block_ids)
@@ -68,7 +69,7 @@ def goal_shapes(task: Task) -> list[Shape]:
         members = np.zeros(n, dtype=bool)
         members[ids] = True
         holes = _holes(g.slots[:, :2], 2.0 * half)
-        out.append(Shape(members, (float(x0), float(x1), float(y0), float(y1)), holes, half))
+        out.append(Shape(members, (float(x0), float(x1), float(y0), float(y1)), holes, half, gi))
     return out
 
 
