@@ -13,5 +13,5 @@ core is quick to import and usable without a robot. The Drake layer,
 - :mod:`.plan_io` (plan files), :mod:`.render` (pictures), :mod:`.library`, :mod:`.words`,
   :mod:`.font` (the problem library and word problems), :mod:`.data_paths`, :mod:`.files`
   (YAML reading, atomic writes), :mod:`.colors`, :mod:`.errors`, :mod:`.geometry` (rectangles,
-  angle wrapping).
+  angle wrapping), :mod:`.jit` (numba's ``njit`` with a cache keyed by all the kernel sources).
 """

@@ -38,10 +38,10 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-from numba import njit
 
 from .detours import DETOUR_COARSE, DetourFields, detour_fields, no_detours
 from .geometry import wrap_angle_kernel
+from .jit import njit
 
 if TYPE_CHECKING:
     from .problem import Task

@@ -26,10 +26,10 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
 from .errors import ProblemError
 from .geometry import BlockHash, first_overlap, hash_insert, hash_overlaps, hash_remove, place_first_free
+from .jit import njit
 
 if TYPE_CHECKING:
     from .problem import Problem

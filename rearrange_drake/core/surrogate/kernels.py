@@ -33,9 +33,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ..goals import group_cost, tracker_init, tracker_update
+from ..jit import njit
 from .base import RolloutStatus
 
 # the push statuses as plain ints, which numba compiles in as constants
