@@ -233,12 +233,13 @@ def test_word_icra_skips_greedy_pushes_under_a_third_of_its_tolerance():
     assert "greedy_min_gain" not in make_word_problem("IcRa")["planner"]
 
 
-def _stuck_plan(kick_after_steps, max_iterations=20000):
+def _stuck_plan(kick_after_steps, max_iterations=20000, restart_after_steps=0):
     """singulate-2-corners seed 3: ILS reaches 32/33 within a few hundred steps and then stalls
     (the last block sits outside a full region; seen in the suite campaign)."""
     problem = load_problem(str(SUITE / "singulate-2-corners.yaml"))
     task = problem.make_task(3)
-    params = replace(problem.planner, kick_after_steps=kick_after_steps, shorten_time_s=0.0)
+    params = replace(problem.planner, kick_after_steps=kick_after_steps, shorten_time_s=0.0,
+                     restart_after_steps=restart_after_steps)
     planner = Planner(task, params=params)
     return planner, planner.plan(seed=3, time_limit_s=600, max_iterations=max_iterations)
 
@@ -252,10 +253,7 @@ def test_kicks_get_ils_out_of_a_stall_and_keep_a_plan_that_replays():
     kicked_costs = [c for _, c, _, _ in kicked.trace]
     assert any(b > a for a, b in zip(kicked_costs, kicked_costs[1:]))  # a kick was taken, whatever it cost
     # the plan kept (branches cut back included) replays from the initial state to its final state
-    from rearrange_drake.core.planning.shorten import resimulate
-    replay = resimulate(planner.engine, planner.engine.goals, kicked.initial_state, kicked.steps, stop_at_terminal=False)
-    assert len(replay) == len(kicked.steps)
-    np.testing.assert_allclose(replay[-1].state, kicked.final_state, atol=1e-9)
+    assert _replays(planner, kicked)
 
 
 def test_a_stalled_search_with_kicks_returns_its_best_plan():
@@ -275,6 +273,35 @@ def test_the_mixed_kicks_dig_sort_2_unevens_buried_block_out():
         out[kicks] = Planner(problem.make_task(2), params=params).plan(seed=2, time_limit_s=600, max_iterations=7000)
     assert not out[0].solved and out[0].objects_at_goal == 21
     assert out[2000].solved
+
+
+def _replays(planner, out):
+    from rearrange_drake.core.planning.shorten import resimulate
+    replay = resimulate(planner.engine, planner.engine.goals, out.initial_state, out.steps, stop_at_terminal=False)
+    return len(replay) == len(out.steps) and np.allclose(replay[-1].state, out.final_state, atol=1e-9)
+
+
+def test_restarts_leave_a_stalled_start_behind():
+    # without kicks or restarts this seed is still at 32/33 after 20,000 steps (the test above)
+    planner, out = _stuck_plan(0, restart_after_steps=2000)
+    assert out.solved and out.iterations < 20000
+    costs = [c for _, c, _, _ in out.trace]
+    assert any(b > a for a, b in zip(costs, costs[1:]))  # the trace goes back up where it restarted
+    assert _replays(planner, out)  # the plan is the last start's, from the initial state
+
+
+def test_with_restarts_the_best_start_is_returned():
+    planner, out = _stuck_plan(0, max_iterations=2600, restart_after_steps=500)
+    assert not out.solved
+    starts = [c for _, c, _, _ in out.trace]
+    assert out.cost <= min(starts) + 1e-9  # the best of every start's plans
+    assert _replays(planner, out)
+
+
+def test_restart_after_steps_is_checked():
+    with pytest.raises(ProblemError, match="restart_after_steps"):
+        _free_block_problem_with(restart_after_steps=-1)
+    assert load_problem(str(SUITE / "separate-4x4.yaml")).planner.restart_after_steps == 0  # off unless a file sets it
 
 
 def test_kick_after_steps_is_checked():

@@ -110,8 +110,11 @@ def singulate() -> dict[str, dict]:
                _rest_to_quadrants(10.0, [[-8.0, 8.0, 0.0], [8.0, -8.0, 0.0]])],
         # random kicks after 3000 steps without progress: a block waiting outside a region its
         # nearest blocks filled gets a branch whatever it costs (benchmarks/generality.md, "Kicks
-        # for the walled-in blocks": 19/20 on seeds 0-19 against 16/20; seed 5 still stalls)
-        planner=_planner(90, random_distance=8, kick_after_steps=3000, kick_move="random"))
+        # for the walled-in blocks": 19/20 on seeds 0-19 against 16/20; seed 5 still stalls);
+        # and a fresh start after 20,000 steps without progress, kicks included: seed 5's start
+        # walls two blocks in where no push moves them ("Restarts": 20/20 at 175,000 steps)
+        planner=_planner(90, random_distance=8, kick_after_steps=3000, kick_move="random",
+                         restart_after_steps=20000))
     return out
 
 

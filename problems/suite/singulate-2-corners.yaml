@@ -53,3 +53,4 @@ planner:
   time_limit_s: 90
   kick_after_steps: 3000
   kick_move: random
+  restart_after_steps: 20000

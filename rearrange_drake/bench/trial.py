@@ -31,7 +31,7 @@ OVERRIDABLE = ("velocity_set", "greedy_distance", "random_distance", "greedy_pro
                "shorten_time_s", "shorten_candidates", "push_obstacles", "clear_shapes",
                "kick_after_steps", "kick_move", "push_offsets", "clear_probability", "greedy_min_gain",
                "clear_holes", "region_capacity", "disturb_penalty", "random_candidates",
-               "reorder_turn_cost_m_per_rad", "region_dead_zone", "detours")
+               "reorder_turn_cost_m_per_rad", "region_dead_zone", "detours", "restart_after_steps")
 
 
 def check_override(key: str, value: Any) -> None:

@@ -150,6 +150,10 @@ class PlannerParams:
     # of its neighbours' way the search brings it back; policy.EpsilonGreedyPolicy.extraction), or "mixed"
     # (the two in turn, extraction first)
     kick_move: str = "random"
+    # ILS only: after this many policy steps in which the best plan has not progressed (kicks
+    # included), start the search again from the initial state, keeping the best plan of all
+    # starts: a start that walled a block in for good is left behind (0: never, the paper's ILS)
+    restart_after_steps: int = 0
     # where the pusher's face may meet the block it targets: "full" (any lateral offset at which
     # the pusher hits the block, the paper's sampler) or "centre" (only offsets at which the
     # pusher's face spans the block's centre line, less the hit margin: two-point stable fence
@@ -207,7 +211,7 @@ class PlannerParams:
 
 _PLANNER_FIELDS = tuple(f.name for f in fields(PlannerParams))
 INTEGER_PLANNER_FIELDS = ("local_search_steps", "greedy_candidates", "shorten_candidates", "kick_after_steps",
-                          "random_candidates")
+                          "random_candidates", "restart_after_steps")
 """The :class:`PlannerParams` fields that are integers (the other numbers are floats)."""
 PUSH_OBSTACLES = ("none", "free", "all")
 PUSH_OFFSETS = ("full", "centre")
@@ -240,7 +244,7 @@ def check_planner_value(key: str, value: Any) -> None:
     number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if key in INTEGER_PLANNER_FIELDS:
         top = MAX_GREEDY_CANDIDATES if key in ("greedy_candidates", "shorten_candidates", "random_candidates") else None
-        low = 0 if key == "kick_after_steps" else 1
+        low = 0 if key in ("kick_after_steps", "restart_after_steps") else 1
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= low
                 and (top is None or value <= top)):
             bound = f" and <= {top}" if top else ""

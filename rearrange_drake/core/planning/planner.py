@@ -149,6 +149,7 @@ class Planner:
                                          keep_states=keep_states, warm_start=warm_start,
                                          kick_after_steps=self.params.kick_after_steps,
                                          kick_move=self.params.kick_move,
+                                         restart_after_steps=self.params.restart_after_steps,
                                          greedy_head_steps=greedy_head_steps,
                                          head_random_candidates=head_random_candidates, clock=self.clock)
         return epsilon_greedy(policy, x0, rng, greedy_probability=self.params.greedy_probability,

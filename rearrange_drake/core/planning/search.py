@@ -200,12 +200,18 @@ KICK_GAIN = 1e-3
 by this fraction since the last progress (the many tiny gains of a stuck search do not count)."""
 
 
+def _progressed(now, ref) -> bool:
+    """Progress (:data:`KICK_GAIN`) from the plan mark ``ref`` to ``now``: one more object at goal,
+    or the cost down by that fraction."""
+    return now.at_goal > ref.at_goal or now.cost < (1.0 - KICK_GAIN) * ref.cost
+
+
 def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: np.random.Generator, *,
                           rho0: float, local_search_steps: int, time_limit_s: float | None,
                           max_iterations: int | None = None,
                           progress: ProgressFn | None = None, keep_states: bool = True,
                           warm_start: list[PlanStep] | None = None, kick_after_steps: int = 0,
-                          kick_move: str = "random", greedy_head_steps: int = 0,
+                          kick_move: str = "random", restart_after_steps: int = 0, greedy_head_steps: int = 0,
                           head_random_candidates: int | None = None,
                           clock: Callable[[], float] = time.perf_counter) -> SearchOutcome:
     """Algorithm 1: keep a local search's pushes only if they lower the cost to goal
@@ -222,6 +228,13 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
     search, ``extract``, one extraction push of a block not at goal
     (:meth:`~.policy.EpsilonGreedyPolicy.extraction`, one policy step), or ``mixed``, the two
     in turn (extraction first).
+
+    ``restart_after_steps`` R > 0 (not in the paper): after R policy steps in which the best
+    plan of the current start has not progressed (:data:`KICK_GAIN`), kicks included, the search
+    starts again from ``state`` with an empty plan (the warm start is not reused), drawing on
+    from the same generator; the plan returned is the best of all starts (TERMINAL, else the
+    lowest cost), and its trace goes on from the earlier starts'. A start that walled a block
+    in for good is left behind instead of kicked until the time runs out.
 
     ``greedy_head_steps`` k > 0 (not in the paper): a local search from the plan's start (the
     plan still empty) takes its first k policy steps greedy and anneals after them, so that
@@ -240,7 +253,9 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
         plan.extend(list(warm_start), clock)
     best = plan.snapshot()
     last_gain, gain_ref = clock.iterations, plan.snapshot()
+    best_gain, best_ref = clock.iterations, best
     kicks = 0
+    done: _Plan | None = None  # the best plan of the earlier starts, cut back to its best
     while not plan.solved and not clock.out_of_budget():
         seg, _, cs, terminal = local_search(policy, plan.x, plan.cost, rng, steps=local_search_steps, rho0=rho0,
                                             clock=clock, greedy_head_steps=0 if plan.steps else greedy_head_steps,
@@ -248,7 +263,7 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                                             plan_head=not plan.steps)
         if seg and (terminal or cs < plan.cost):
             plan.extend(seg, clock)
-            if plan.at_goal > gain_ref.at_goal or plan.cost < (1.0 - KICK_GAIN) * gain_ref.cost:
+            if _progressed(plan, gain_ref):
                 last_gain, gain_ref = clock.iterations, plan.snapshot()
             if plan.solved or plan.cost < best.cost:
                 best = plan.snapshot()
@@ -271,7 +286,25 @@ def iterated_local_search(policy: EpsilonGreedyPolicy, state: np.ndarray, rng: n
                 if plan.solved or plan.cost < best.cost:
                     best = plan.snapshot()
             last_gain, gain_ref = clock.iterations, plan.snapshot()
+        if _progressed(best, best_ref):
+            best_gain, best_ref = clock.iterations, best
+        if (restart_after_steps and not plan.solved and clock.iterations - best_gain >= restart_after_steps
+                and not clock.out_of_budget()):
+            if best.cost < plan.cost:
+                plan.restore(best, clock)
+            if done is None or plan.cost < done.cost:
+                done = plan
+            trace = plan.trace + [(clock.elapsed(), *plan.trace[0][1:])]
+            plan = _Plan(policy.goals, state, keep_states=keep_states)
+            plan.trace = trace
+            best = plan.snapshot()
+            last_gain, gain_ref = clock.iterations, best
+            best_gain, best_ref = clock.iterations, best
+            kicks = 0
         clock.report(plan.cost, plan.at_goal, len(plan.steps))
     if not plan.solved and best.cost < plan.cost:
         plan.restore(best, clock)
+    if done is not None and not plan.solved and done.cost < plan.cost:
+        done.trace = plan.trace + [(clock.elapsed(), done.cost, done.at_goal, len(done.steps))]
+        plan = done
     return plan.outcome(clock)
