@@ -6,7 +6,8 @@ unchanged. Our kernels inline functions from other modules (the rollout kernels 
 :mod:`.geometry`), so an edit to :mod:`.goals` alone left the rollout kernels cached with the old
 cost code: same argument types, silently wrong results. :func:`install` registers a cache
 locator for the files of the planar core whose stamp is a digest of *every* core module that
-defines kernels, so editing any of them recompiles all of them once.
+defines kernels or that they import (:func:`kernel_sources`), so editing any of them recompiles
+all of them once (about 40 s for the rollout kernels).
 
 The kernel modules import ``njit`` from here, which installs the locator first. Functions
 outside the core keep numba's own caching.
