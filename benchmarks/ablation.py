@@ -8,20 +8,26 @@ Wilson interval and the median time to solve, for each folder.
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from rearrange_drake.bench.report import _groups, _problem_order, summarize
 from rearrange_drake.bench.results import load_campaign
+from rearrange_drake.core.errors import InputError
 
 
 def main(argv: list[str]) -> int:
-    if not argv:
-        print(__doc__, file=sys.stderr)
-        return 2
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("folders", nargs="+", metavar="FOLDER[:LABEL]", help="rearrange bench results folders")
+    args = parser.parse_args(argv)
     runs = []
-    for arg in argv:
+    for arg in args.folders:
         folder, _, label = arg.partition(":")
-        meta, records = load_campaign(folder)
+        try:
+            meta, records = load_campaign(folder)
+        except InputError as e:
+            print(f"ablation.py: {e}", file=sys.stderr)
+            return 2
         runs.append((label or folder, folder, meta, _groups(records), records))
     problems = _problem_order([r for run in runs for r in run[4]])
     head = "| problem | algorithm | " + " | ".join(f"{label}" for label, *_ in runs) + " |"

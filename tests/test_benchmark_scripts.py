@@ -36,3 +36,11 @@ def test_a_missing_log_and_a_problem_file_read_from_elsewhere_are_one_line_each(
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.strip() == ("closed_loop_drake.py: problems/word-icra.yaml: no such problem file "
                                   "(run from the repository root)")
+
+
+def test_the_ablation_table_refuses_a_missing_folder_with_one_line(tmp_path):
+    script = ROOT / "benchmarks" / "ablation.py"
+    out = subprocess.run([sys.executable, str(script), str(tmp_path / "nothing")], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.strip() == f"ablation.py: {tmp_path / 'nothing'}: no such results folder"
