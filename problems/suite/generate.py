@@ -203,7 +203,10 @@ def sort() -> dict[str, dict]:
         "sort-3-uneven", "Sort 12, 8 and 4 blocks into three regions sized to their counts",
         size=48, blocks=_classes([12, 8, 4]), goals=_sort_goals([(-10.0, 6.0), (12.0, 10.0), (8.0, -13.0)],
                                                                 [11.0, 8.0, 6.0]),
-        planner=_planner(60))
+        # the same kicks: seed 3 needed 75,165 policy steps without them, about the 60 s limit
+        # (benchmarks/generality.md, "One campaign on the final code": 20/20 at 50,000 steps
+        # with them against 19/20; seed 3 solved at 6,333 steps)
+        planner=_planner(60, kick_after_steps=2000, kick_move="mixed"))
     out["sort-5-classes"] = _base(
         "sort-5-classes", "Sort 5 colours x 6 blocks into five regions on a ring",
         size=44, blocks=_classes([6] * 5), goals=_sort_goals(_ring(5, 12.0, math.pi / 2), [6.0] * 5),

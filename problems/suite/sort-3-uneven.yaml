@@ -53,3 +53,5 @@ planner:
   greedy_probability: 0.85
   rho0: 1.7
   time_limit_s: 60
+  kick_after_steps: 2000
+  kick_move: mixed
